@@ -80,6 +80,11 @@ def _positive(value, name: str, high: float) -> float:
 
 
 def _xy(value, name: str, shape: tuple) -> np.ndarray:
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == len(shape) \
+            and value.shape[-1] == 2:  # the per-step case (the env's own arrays): only the finiteness check
+        if not math.isfinite(np.add.reduce(value, axis=None)):
+            raise CrowdError(f"{name} must be finite, got NaN or infinite values")
+        return value
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -459,7 +459,13 @@ class Crowd:
         np.minimum(tau, values[:, _DUR], out=tau)  # never past the interval's end
         np.maximum(tau, 0.0, out=tau)
         self.positions = values[:, _P0:_P0 + 3] + values[:, _VEL:_VEL + 3] * tau[:, None]
-        self.headings = _wrap(values[:, _H0] + values[:, _RATE] * tau)
+        self._heading_terms = (values[:, _H0], values[:, _RATE], tau)  # headings on demand
+
+    @property
+    def headings(self) -> np.ndarray:
+        """(n,) float64: current yaw about +z, radians in [-pi, pi), 0 = +x (computed on access)."""
+        start, rate, tau = self._heading_terms
+        return _wrap(start + rate * tau)
 
     # ----------------------------------------------------------------- outputs
     @property
@@ -488,8 +494,9 @@ class Crowd:
         if parts > 1:  # the from_humans layout, built from per-episode constants (3x cheaper)
             xy = np.repeat(xy, parts, axis=0)
             base = (base[:, None] + self._part_base).ravel()
-        return ActorSet(cylinder_xy=xy, cylinder_base_z=base, cylinder_height=self._part_height,
-                        cylinder_radius=self._part_radius)
+        # positions come from the crowd's own finite tables, sizes from the checked settings
+        return ActorSet.unchecked(cylinder_xy=xy, cylinder_base_z=base, cylinder_height=self._part_height,
+                                  cylinder_radius=self._part_radius)
 
     def collision_checker(self, agent_radius: float = 0.18, agent_height: float = 0.8,
                           backend: str = "analytic") -> PedestrianCollisions:

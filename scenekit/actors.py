@@ -136,6 +136,24 @@ class ActorSet:
             if (getattr(self, name) <= 0).any():
                 raise DepthSensorError(f"ActorSet.{name} must be > 0, got {getattr(self, name)}")
 
+    @classmethod
+    def unchecked(cls, cylinder_xy=None, cylinder_base_z=None, cylinder_height=None, cylinder_radius=None,
+                  box_center=None, box_half_extents=None, box_yaw=None) -> "ActorSet":
+        """An ActorSet from arrays the caller guarantees, with no checks (a per-step hot path).
+
+        For library code that builds the arrays itself each step (the crowd, pushed
+        objects): every given field must already be a float64 array of the documented
+        shape, finite, sizes > 0; fields left out are empty. The checked constructor
+        costs ~40 us for a crowd of 6; this one ~2 us. Use ``ActorSet(...)`` for
+        anything that comes from users.
+        """
+        actors = object.__new__(cls)
+        given = (cylinder_xy, cylinder_base_z, cylinder_height, cylinder_radius, box_center,
+                 box_half_extents, box_yaw)
+        for name, value in zip(_FIELDS, given):
+            object.__setattr__(actors, name, _EMPTY[name] if value is None else value)
+        return actors
+
     @property
     def cylinder_count(self) -> int:
         return len(self.cylinder_xy)
@@ -240,6 +258,10 @@ _FIELDS = (
     "cylinder_xy", "cylinder_base_z", "cylinder_height", "cylinder_radius",
     "box_center", "box_half_extents", "box_yaw",
 )
+#: Read-only empty arrays for the fields an ``ActorSet.unchecked`` call leaves out.
+_EMPTY = {name: np.zeros(shape) for name, shape in zip(_FIELDS, ((0, 2), (0,), (0,), (0,), (0, 3), (0, 3), (0,)))}
+for _array in _EMPTY.values():
+    _array.flags.writeable = False
 
 
 # --------------------------------------------------------------------------- kernels
@@ -302,12 +324,25 @@ def _box_axes(actors: ActorSet, eye, forward, right, up):
                up[0] * ex + up[1] * ey, actors.box_half_extents[:, axis])
 
 
-def composite_level(depth, actors: ActorSet, eye, forward, right, x_cols, y_rows) -> None:
+def _flat_view(depth: np.ndarray) -> np.ndarray:
+    """``depth`` (H, W) float32 as a flat view with numpy's own float32 dtype instance.
+
+    Arrays from open3d's ``Tensor.numpy()`` carry an equivalent but distinct float32 dtype
+    object, and ``np.minimum.at`` falls off its fast path for those (~17x slower).
+    """
+    return depth.reshape(-1).view(np.float32)
+
+
+def composite_level(depth, actors: ActorSet, eye, forward, right, x_cols, y_rows, inv_y_rows=None) -> None:
     """Level-camera fast path: nearest actor z-depth into ``depth`` in place.
 
     With pitch 0 every ray of image column j has the same horizontal direction
     ``h_j = forward + x_cols[j] * right``, so the prism interval [t0, t1] is solved once
-    per (actor, column) and only the vertical slab is checked per pixel.
+    per (actor, column). Cylinders outside the horizontal view wedge are culled first;
+    the rows each (actor, column) pair can hit follow from [t0, t1] and the actor's slab
+    (:func:`_candidate_rows`), and only those pixels get the exact vertical-slab test.
+    The arrays are small (hundreds of pairs, a few thousand pixels for 6 pedestrians at
+    128 x 128), so the cost is the number of numpy calls, which is what is kept low.
 
     Parameters
     ----------
@@ -321,27 +356,44 @@ def composite_level(depth, actors: ActorSet, eye, forward, right, x_cols, y_rows
     x_cols : (W,) float64
         Image-plane x of each column at unit forward distance.
     y_rows : (H,) float64
-        Image-plane y (up) of each row at unit forward distance.
+        Image-plane y (up) of each row at unit forward distance, evenly spaced and
+        decreasing down the image (row 0 at the top), as a pinhole camera gives.
+    inv_y_rows : (H,) float64 or None
+        ``1 / y_rows`` (a zero row replaced by a tiny slope), precomputed by a caller
+        that draws many frames; None computes it.
     """
     if len(actors) == 0:
         return
     height, width = depth.shape
-    ids, cols, t0, t1 = [], [], [], []
+    cols, t0, t1, lows, highs = [], [], [], [], []  # per actor kind, per (actor, column) pair
     if actors.cylinder_count:
         qx = eye[0] - actors.cylinder_xy[:, 0]
         qy = eye[1] - actors.cylinder_xy[:, 1]
-        c = qx * qx + qy * qy - actors.cylinder_radius ** 2
-        # |q + t h_j|^2 = r^2 with |h_j|^2 = 1 + x_j^2 (forward and right orthonormal)
-        b = (qx * forward[0] + qy * forward[1])[:, None] + (qx * right[0] + qy * right[1])[:, None] * x_cols
-        a = 1.0 + x_cols * x_cols
-        disc = b * b - a * c[:, None]
-        hit = (disc >= 0) & ((b < 0) | (c[:, None] < 0))  # real roots and exit t1 > 0
-        k, j = np.nonzero(hit)
-        bk, root, ak = b[k, j], np.sqrt(disc[k, j]), a[j]
-        ids.append(k)
-        cols.append(j)
-        t0.append((-bk - root) / ak)
-        t1.append((-bk + root) / ak)
+        radius = actors.cylinder_radius
+        along = qx * forward[0] + qy * forward[1]  # minus the axis' distance ahead of the camera
+        across = qx * right[0] + qy * right[1]
+        # cull: a column ray can reach the disc only if the disc meets the horizontal view
+        # wedge |right offset| <= x_edge * ahead (edge-line distance <= radius); most frames
+        # see few pedestrians or none, and this costs a few small-array calls
+        x_edge = max(abs(x_cols[0]), abs(x_cols[-1]))
+        seen = np.flatnonzero(np.abs(across) + x_edge * along <= radius * math.sqrt(1.0 + x_edge * x_edge))
+        if len(seen):
+            qx, qy, radius, along, across = qx[seen], qy[seen], radius[seen], along[seen], across[seen]
+            c = qx * qx + qy * qy - radius * radius
+            # |q + t h_j|^2 = r^2 with |h_j|^2 = 1 + x_j^2 (forward and right orthonormal)
+            b = along[:, None] + across[:, None] * x_cols
+            a = 1.0 + x_cols * x_cols
+            disc = b * b - a * c[:, None]
+            hit = np.flatnonzero((disc >= 0) & ((b < 0) | (c[:, None] < 0)))  # real roots and exit t1 > 0
+            k, j = hit // width, hit % width
+            bk, root, ak = b.ravel()[hit], np.sqrt(disc.ravel()[hit]), a[j]
+            k = seen[k]
+            cols.append(j)
+            t0.append((-bk - root) / ak)
+            t1.append((-bk + root) / ak)
+            low = actors.cylinder_base_z[k] - eye[2]  # slab relative to the camera, meters
+            lows.append(low)
+            highs.append(low + actors.cylinder_height[k])
     if actors.box_count:
         bt0, bt1 = np.full((actors.box_count, width), -np.inf), np.full((actors.box_count, width), np.inf)
         for q, along_f, along_r, _, half in _box_axes(actors, eye, forward, right, _Z_AXIS):
@@ -349,25 +401,62 @@ def composite_level(depth, actors: ActorSet, eye, forward, right, x_cols, y_rows
             np.maximum(bt0, lo, out=bt0)
             np.minimum(bt1, hi, out=bt1)
         k, j = np.nonzero((bt1 > _EPS_T) & (bt0 <= bt1))
-        ids.append(k + actors.cylinder_count)
         cols.append(j)
         t0.append(bt0[k, j])
         t1.append(bt1[k, j])
-    ids, cols = np.concatenate(ids), np.concatenate(cols)
-    if len(ids) == 0:
+        center, half = actors.box_center[k, 2] - eye[2], actors.box_half_extents[k, 2]
+        lows.append(center - half)
+        highs.append(center + half)
+    if not cols:
         return
-    t0 = np.concatenate(t0).astype(np.float32)[:, None]
-    t1 = np.concatenate(t1).astype(np.float32)[:, None]
-    low = (actors.z_low[ids] - eye[2]).astype(np.float32)[:, None]  # slab relative to the camera
-    high = (actors.z_high[ids] - eye[2]).astype(np.float32)[:, None]
-    # vertical slab per pixel: the ray height above the camera at t is t * y
-    inv_y = (1.0 / np.where(y_rows == 0.0, _TINY, y_rows)).astype(np.float32)[None, :]  # (1, H)
-    sa, sb = low * inv_y, high * inv_y  # (K, H)
-    enter = np.maximum(np.minimum(sa, sb), t0)
-    leave = np.minimum(np.maximum(sa, sb), t1)
-    t = np.where((enter <= leave) & (enter > _EPS_T), enter, np.float32(np.inf))
-    pixels = cols[:, None] + (np.arange(height) * width)[None, :]  # (K, H) flat indices
-    np.minimum.at(depth.reshape(-1), pixels.ravel(), t.ravel())
+    if len(cols) == 1:
+        cols, t0, t1, low, high = cols[0], t0[0], t1[0], lows[0], highs[0]
+    else:
+        cols, t0, t1 = np.concatenate(cols), np.concatenate(t0), np.concatenate(t1)
+        low, high = np.concatenate(lows), np.concatenate(highs)
+    # (K,) per (actor, column) pair: t1 > 0 (its rays leave the prism ahead), slab [low, high]
+    pair, row = _candidate_rows(t0, t1, low, high, y_rows)
+    if len(pair) == 0:
+        return
+    # the exact test on those pixels only: the ray height above the camera at t is t * y
+    if inv_y_rows is None:
+        inv_y_rows = inverse_slopes(y_rows)
+    inv_y = inv_y_rows[row]
+    sa = low[pair] * inv_y
+    sb = high[pair] * inv_y
+    enter = np.maximum(np.minimum(sa, sb), t0[pair])
+    leave = np.minimum(np.maximum(sa, sb), t1[pair])
+    t = np.where((enter <= leave) & (enter > _EPS_T), enter, np.inf).astype(np.float32)
+    np.minimum.at(_flat_view(depth), row * width + cols[pair], t)
+
+
+def inverse_slopes(y_rows) -> np.ndarray:
+    """``1 / y_rows`` with an exactly level row (y = 0) given a tiny slope instead."""
+    return 1.0 / np.where(y_rows == 0.0, _TINY, y_rows)
+
+
+def _candidate_rows(t0, t1, low, high, y_rows):
+    """(pair, row) index arrays of the pixels the (actor, column) pairs may hit.
+
+    Pair k's rays are inside its actor's prism for t in [t0_k, t1_k] (t1_k > 0) and
+    inside its slab where t * y is in [low_k, high_k] (meters, relative to the camera
+    height). A row of slope y can hit only if some t in [max(t0, eps), t1] has
+    t * y in [low, high], i.e. y in [min(low / t), max(high / t)]; the rows in that
+    range, widened by one on each side against rounding, are the candidates: typically
+    a few percent of the pairs x rows grid, which matters when the kernel runs with
+    cold caches right after a ray cast. ``y_rows`` must be evenly spaced, decreasing.
+    """
+    height = len(y_rows)
+    first = np.maximum(t0, _EPS_T)
+    y_min = low / np.where(low >= 0, t1, first)
+    y_max = high / np.where(high >= 0, first, t1)
+    step = (y_rows[0] - y_rows[-1]) / max(height - 1, 1)  # y_rows[r] = y_rows[0] - r * step
+    top = y_rows[0] / step
+    start = np.maximum(np.floor(top - y_max / step), 0.0).astype(np.intp)  # one row above
+    stop = np.minimum(np.floor(top - y_min / step) + 2.0, height).astype(np.intp)  # one below, exclusive
+    count = np.maximum(stop - start, 0)
+    pair = np.repeat(np.arange(len(count)), count)
+    return pair, np.arange(len(pair)) + (start - np.cumsum(count) + count)[pair]
 
 
 def composite_general(depth, actors: ActorSet, eye, forward, right, up, x_cols, y_rows,
@@ -436,4 +525,4 @@ def composite_general(depth, actors: ActorSet, eye, forward, right, up, x_cols, 
     np.maximum(t0, np.minimum(sa, sb), out=t0)  # entry
     np.minimum(t1, np.maximum(sa, sb), out=t1)  # exit
     t = np.where((t0 <= t1) & (t0 > _EPS_T), t0, np.inf).astype(np.float32)
-    np.minimum.at(depth.reshape(-1), rows * width + cols, t)
+    np.minimum.at(_flat_view(depth), rows * width + cols, t)

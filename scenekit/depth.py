@@ -51,7 +51,9 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from scenekit.actors import ActorSet, DepthSensorError, checked_array, composite_general, composite_level
+from scenekit.actors import (
+    ActorSet, DepthSensorError, checked_array, composite_general, composite_level, inverse_slopes,
+)
 from scenekit.scene import Scene
 
 __all__ = [
@@ -331,6 +333,7 @@ class DepthSensor:
         self._focal = f
         self._x_cols = (np.arange(w) + 0.5 - w / 2.0) / f  # (W,) float64
         self._y_rows = (h / 2.0 - np.arange(h) - 0.5) / f  # (H,) float64
+        self._inv_y_rows = inverse_slopes(self._y_rows)
         cam = np.empty((h, w, 3), np.float32)  # (right, up, forward) coefficients
         cam[:, :, 0] = self._x_cols[None, :]
         cam[:, :, 1] = self._y_rows[:, None]
@@ -458,6 +461,21 @@ class DepthSensor:
             self._rays = np.empty((count, h * w, 6), np.float32)
         rays = self._rays[:count]
         poses = [self._pose(p, y) for p, y in zip(positions, yaws)]
+        # The actors are drawn into their own frames *before* the cast and merged after it:
+        # the kernels are many small numpy calls, ~2.5x slower right after a cast has
+        # flushed the caches than after the caller's own (crowd, task) numpy work.
+        drawn = {}
+        for b, frame_actors in enumerate(actors):
+            if frame_actors is None or len(frame_actors) == 0:
+                continue
+            pose, frame = poses[b], np.full((h, w), np.inf, np.float32)
+            if self._level:
+                composite_level(frame, frame_actors, pose.eye, pose.forward, pose.right,
+                                self._x_cols, self._y_rows, self._inv_y_rows)
+            else:
+                composite_general(frame, frame_actors, pose.eye, pose.forward, pose.right, pose.up,
+                                  self._x_cols, self._y_rows, self._focal, cull_depth)
+            drawn[b] = frame
         basis = np.array([(pose.right, pose.up, pose.forward) for pose in poses], np.float32)  # (B, 3, 3)
         origins = np.array([pose.eye for pose in poses]) - self._offset  # (B, 3) float64
         for axis in range(3):  # one strided fill per axis is ~3x faster than a (B, N, 3) broadcast
@@ -466,17 +484,11 @@ class DepthSensor:
         hits = self._raycaster.cast_rays(
             self._o3d.core.Tensor.from_numpy(rays), nthreads=self.settings.num_threads
         )
-        depth = hits["t_hit"].numpy().reshape(count, h, w)
-        for b, frame_actors in enumerate(actors):
-            if frame_actors is None or len(frame_actors) == 0:
-                continue
-            pose = poses[b]
-            if self._level:
-                composite_level(depth[b], frame_actors, pose.eye, pose.forward, pose.right,
-                                self._x_cols, self._y_rows)
-            else:
-                composite_general(depth[b], frame_actors, pose.eye, pose.forward, pose.right, pose.up,
-                                  self._x_cols, self._y_rows, self._focal, cull_depth)
+        # open3d hands float32 back under its own dtype instance; numpy's ufunc.at takes its
+        # fast path only for the canonical one (~17x slower otherwise): give callers that
+        depth = hits["t_hit"].numpy().view(np.float32).reshape(count, h, w)
+        for b, frame in drawn.items():
+            np.minimum(depth[b], frame, out=depth[b])
         return depth
 
     def _normalize(self, depth: np.ndarray) -> np.ndarray:

@@ -274,7 +274,7 @@ class PushWorld:
             keep = visible[self._drawn]
             a, n = self._actors, self._actors.cylinder_count
             cylinders, boxes = keep[:n], keep[n:]
-            self._visible = (key, ActorSet(
+            self._visible = (key, ActorSet.unchecked(  # a subset of a checked set
                 cylinder_xy=a.cylinder_xy[cylinders], cylinder_base_z=a.cylinder_base_z[cylinders],
                 cylinder_height=a.cylinder_height[cylinders], cylinder_radius=a.cylinder_radius[cylinders],
                 box_center=a.box_center[boxes], box_half_extents=a.box_half_extents[boxes], box_yaw=a.box_yaw[boxes]))

@@ -100,5 +100,14 @@ def test_bad_poses_raise():
         checker.update([0.0, 0.0], np.zeros((2, 3)))
     with pytest.raises(CrowdError, match="finite"):
         checker.update([0.0, 0.0], [[np.nan, 0.0]])
+    # float64 arrays take the per-step path (no conversion): still checked
+    with pytest.raises(CrowdError, match="agent_xy must be finite"):
+        checker.update(np.array([np.inf, 0.0]), np.zeros((1, 2)))
+    with pytest.raises(CrowdError, match="pedestrian_xy must be finite"):
+        checker.update(np.zeros(2), np.array([[0.0, np.nan]]))
+    with pytest.raises(CrowdError, match=r"\(2,\)"):
+        checker.update(np.zeros(3), np.zeros((1, 2)))
+    with pytest.raises(CrowdError, match=r"\(n, 2\)"):
+        checker.update(np.zeros(2), np.zeros((2, 3)))
     with pytest.raises(CrowdError, match="count"):
         checker.reset(-1)

@@ -335,6 +335,85 @@ def test_kernels_agree_on_raw_images():
         assert agreement(a, b, 1e-5) == 1.0
 
 
+def test_level_kernel_culling_keeps_cylinders_at_the_view_edge():
+    """Cylinders straddling, grazing and just outside the horizontal view wedge, near and far:
+    the culled fast path draws exactly what the general per-ray path draws."""
+    settings = DepthSensorSettings(width=48, height=32, hfov_deg=79.0)
+    sensor = DepthSensor(wall_scene(50.0), settings)
+    x = (np.arange(48) + 0.5 - 24) / settings.focal_px
+    y = (16 - np.arange(32) - 0.5) / settings.focal_px
+    pose = sensor.camera_pose([0.0, 0.0, 0.0], 0.0)  # looking along +x, right = -y
+    edge = math.atan(abs(x[0]))  # the outermost column ray's angle
+    radius = 0.3
+    centers, drawn = [], 0
+    for ahead in (0.5, 2.0, 6.0):
+        for offset in (-1.2, -1.0, -0.98, -0.9, 0.0, 0.9, 0.98, 1.0, 1.2):  # edge-line distance / radius
+            for side in (1, -1):
+                # a point at perpendicular distance offset * radius outside the edge ray
+                base = np.array([math.cos(edge), side * math.sin(edge)]) * ahead
+                normal = np.array([-math.sin(edge), side * math.cos(edge)]) * side
+                centers.append(base + normal * (offset * radius))
+    for center in centers:
+        actors = ActorSet.from_cylinders([center], -0.5, 2.0, radius)
+        a = np.full((32, 48), np.inf, np.float32)
+        b = a.copy()
+        composite_level(a, actors, pose.eye, pose.forward, pose.right, x, y)
+        composite_general(b, actors, pose.eye, pose.forward, pose.right, pose.up, x, y, settings.focal_px, 1e6)
+        assert agreement(a, b, 1e-5) == 1.0, center
+        drawn += np.isfinite(a).any()
+    assert 0 < drawn < len(centers)  # some are in view, some are not
+
+
+def test_level_kernel_candidate_rows_cover_every_hit():
+    """The row pruning against the plain per-pixel test over all rows, actors above, below and
+    around the camera height (caps seen from above and below), on a 127-row image (a level row)."""
+    import scenekit.actors as kernels
+
+    rng = np.random.default_rng(11)
+    settings = DepthSensorSettings(width=64, height=127)
+    sensor = DepthSensor(wall_scene(50.0), settings)
+    x = (np.arange(64) + 0.5 - 32) / settings.focal_px
+    y = (63.5 - np.arange(127) - 0.5) / settings.focal_px
+    assert (y == 0.0).any()
+    n = 40
+    actors = ActorSet.from_cylinders(rng.uniform(-3, 3, (n, 2)), rng.uniform(-1.5, 1.5, n),
+                                     rng.uniform(0.1, 1.0, n), rng.uniform(0.05, 0.5, n))
+    everything = lambda t0, t1, low, high, y_rows: (  # noqa: E731  every row of every pair
+        np.repeat(np.arange(len(t0)), len(y_rows)), np.tile(np.arange(len(y_rows)), len(t0)))
+    for yaw in np.linspace(0, 2 * math.pi, 9):
+        pose = sensor.camera_pose([0.0, 0.0, 0.0], yaw)
+        pruned = np.full((127, 64), np.inf, np.float32)
+        composite_level(pruned, actors, pose.eye, pose.forward, pose.right, x, y)
+        full = np.full((127, 64), np.inf, np.float32)
+        original, kernels._candidate_rows = kernels._candidate_rows, everything
+        try:
+            composite_level(full, actors, pose.eye, pose.forward, pose.right, x, y)
+        finally:
+            kernels._candidate_rows = original
+        np.testing.assert_array_equal(pruned, full)
+        assert np.isfinite(full).sum() > 50
+
+
+def test_unchecked_actor_set_equals_the_checked_one():
+    xy = np.array([[1.0, 2.0], [-0.5, 0.3]])
+    checked = ActorSet.from_humans(xy, 0.1)
+    fast = ActorSet.unchecked(cylinder_xy=checked.cylinder_xy, cylinder_base_z=checked.cylinder_base_z,
+                              cylinder_height=checked.cylinder_height, cylinder_radius=checked.cylinder_radius)
+    assert len(fast) == len(checked) == 6 and fast.box_count == 0
+    for name in ("cylinder_xy", "cylinder_base_z", "box_center", "box_half_extents", "box_yaw", "z_low", "z_high"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
+        assert getattr(fast, name).shape == getattr(checked, name).shape
+    assert len(fast.merged(ActorSet.from_boxes([[0, 0, 0.5]], [0.1, 0.1, 0.1]))) == 7
+
+
+def test_depth_frames_have_numpys_own_float32(room):
+    """open3d's float32 dtype object is equivalent but not numpy's; ufunc.at (the actor kernels)
+    is ~17x slower on it, so frames are handed out as plain float32 views."""
+    sensor = DepthSensor(room, DepthSensorSettings(width=16, height=12))
+    assert sensor.render_meters([0, 0, 0], 0.0).dtype is np.dtype(np.float32)
+    assert sensor.render([0, 0, 0], 0.0, MIXED_ACTORS).dtype is np.dtype(np.float32)
+
+
 @pytest.mark.parametrize("pitch", [0.0, -20.0])
 def test_actors_match_brute_force_triangulated_reference(room, pitch):
     settings = DepthSensorSettings(width=64, height=48, pitch_deg=pitch, hfov_deg=80.0)
