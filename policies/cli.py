@@ -86,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-size", type=_int_at_least(1), help="depth frame side in pixels (cpu 64, paper 128)")
     p.add_argument("--threads", type=_int_at_least(1), help="torch threads of the learner (default: cores - workers in rollouts, all in updates)")
     p.add_argument("--device", help="cpu, cuda or cuda:N (default cpu)")
+    p.add_argument("--precision", help="encoder arithmetic: fp32 (default), bf16, or auto (bf16 where the "
+                                       "device has it natively)")
     p.add_argument("--checkpoint-every", type=_int_at_least(1), help="updates between checkpoints (cpu 10, paper 50)")
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
     p.add_argument("--data-dir", help="generated scenes and navmesh caches (default runs/data)")
@@ -156,6 +158,8 @@ def train_config(args: argparse.Namespace):
         base.setdefault("train", {})["model"] = {}  # the other preset's resolved sizes do not apply
     if args.preset is not None:
         overrides["train"]["model"] = {"preset": args.preset}
+    if getattr(args, "precision", None) is not None:
+        overrides["train"].setdefault("model", {})["precision"] = args.precision
     merged = merge(merge(preset_defaults(preset), base), overrides)
     try:
         config = RunConfig.from_dict(merged)

@@ -57,6 +57,10 @@ from rsl_rl.modules import RNN, HiddenState
 from rsl_rl.modules.distribution import GaussianDistribution
 
 ENCODERS = ("resnet18", "nature_cnn")
+PRECISIONS = ("auto", "fp32", "bf16")
+"""Encoder arithmetic: ``fp32``; ``bf16`` (autocast, fp32 weights and everything after the
+encoder); ``auto`` = bf16 where the device computes it natively (CPUs with AVX-512 BF16 / AMX,
+CUDA GPUs that support it), fp32 elsewhere."""
 """Valid ``encoder`` names."""
 
 
@@ -159,8 +163,13 @@ class DepthLSTMModel(nn.Module):
         init_std: float = 1.0,
         seed: int = 0,
         image_augment: ImageAugment | None = None,
+        precision: str = "fp32",
     ) -> None:
         super().__init__()
+        if precision not in PRECISIONS:
+            raise ModelError(f"unknown precision {precision!r}; valid: {list(PRECISIONS)}")
+        self.precision = precision
+        self._bf16_on: dict[str, bool] = {}  # device type -> encoder runs in bfloat16
         if obs_set not in obs_groups:
             raise ModelError(f"observation set {obs_set!r} not in obs_groups; sets: {sorted(obs_groups)}")
         groups = obs_groups[obs_set]
@@ -248,10 +257,22 @@ class DepthLSTMModel(nn.Module):
         return self.critic_head(out.squeeze(0))
 
     def _encode(self, depth: torch.Tensor) -> torch.Tensor:
-        """[n, C, H, W] frames -> [n, visual_features]; augmented (random only in training mode)."""
+        """[n, C, H, W] frames -> [n, visual_features] float32; augmented (random only in training
+        mode), in the model's :data:`PRECISIONS` arithmetic."""
         if self.image_augment is not None:
             depth = self.image_augment(depth, generator=self._generator_on(depth.device))
-        return self.visual_fc(self.encoder(depth))
+        bf16 = self._encoder_bf16(depth.device)
+        with torch.autocast(depth.device.type, dtype=torch.bfloat16, enabled=bf16):
+            features = self.visual_fc(self.encoder(depth))
+        return features.float() if bf16 else features
+
+    def _encoder_bf16(self, device: torch.device) -> bool:
+        """Whether the encoder runs in bfloat16 on ``device`` (``precision`` resolved once per device type)."""
+        known = self._bf16_on.get(device.type)
+        if known is None:
+            known = self._bf16_on[device.type] = self.precision == "bf16" or (
+                self.precision == "auto" and native_bf16(device))
+        return known
 
     def _step_input(self, obs: TensorDict) -> torch.Tensor:
         state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
@@ -339,6 +360,18 @@ class DepthLSTMModel(nn.Module):
     def as_onnx(self, verbose: bool = False) -> nn.Module:
         """Not provided: export with :func:`export_policy` (TorchScript)."""
         raise NotImplementedError("ONNX export is not provided; use policies.models.export_policy (TorchScript)")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether ``device`` computes bfloat16 convolutions and matrix products natively."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    if device.type == "cpu":
+        try:  # oneDNN's own check: AVX-512 BF16 or AMX
+            return torch.backends.mkldnn.is_available() and bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+        except (AttributeError, RuntimeError):
+            return False
+    return False
 
 
 @contextlib.contextmanager

@@ -43,7 +43,7 @@ import yaml
 from tensordict import TensorDict
 from tqdm import tqdm
 
-from policies.models import ENCODERS, ImageAugment, export_policy
+from policies.models import ENCODERS, PRECISIONS, ImageAugment, export_policy
 from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
@@ -146,6 +146,10 @@ class ModelConfig:
     rnn_hidden_dim : LSTM units, >= 1.
     rnn_num_layers : LSTM layers, >= 1.
     init_std : initial action standard deviation (actions in [-1, 1]), > 0, default 1.0.
+    precision : encoder arithmetic, one of :data:`policies.models.PRECISIONS`; default "fp32" (the
+        paper's). "bf16" / "auto" (bf16 where the device has it natively) run the encoder under
+        autocast: on this 2-core AMX CPU the cpu preset's encoder forward is ~1.6x faster, its
+        backward barely, the whole update ~10%.
     """
 
     preset: str = "paper"
@@ -156,10 +160,12 @@ class ModelConfig:
     rnn_hidden_dim: int | None = None
     rnn_num_layers: int | None = None
     init_std: float = 1.0
+    precision: str = "fp32"
 
     def __post_init__(self) -> None:
         _check_types(self)
         _expect(self, "preset", self.preset in PRESETS, f"one of {sorted(PRESETS)}")
+        _expect(self, "precision", self.precision in PRECISIONS, f"one of {list(PRECISIONS)}")
         for name, value in PRESETS[self.preset].items():
             if getattr(self, name) is None:
                 setattr(self, name, value)

@@ -54,6 +54,7 @@ TRAIN_ERRORS = [
     (["--depth-size", "20"], "depth_size: expected an int in [36, 1024]"),
     (["--num-train-scenes", "9"], "split 'train' of procgen-mini holds only 4 scenes"),
     (["--workers=-1"], "expected an integer >= 0"),
+    (["--precision", "fp16"], "ModelConfig.precision: expected one of ['auto', 'fp32', 'bf16'], got 'fp16'"),
     (["--bogus"], "unrecognized arguments: --bogus"),
 ]  # fmt: skip
 if not torch.cuda.is_available():

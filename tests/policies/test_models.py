@@ -5,9 +5,9 @@ from torch import nn
 
 from augment import Crop
 from policies.fake_env import FakeNavVecEnv
-from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError, SharedCritic, export_policy
+from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError, SharedCritic, export_policy, native_bf16
 from policies.resnet import BasicBlock, ResNetEncoder
-from policies.training import ModelConfig
+from policies.training import ConfigError, ModelConfig
 from rsl_rl.utils import split_and_pad_trajectories
 
 GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
@@ -75,6 +75,37 @@ def test_deterministic_output_is_the_gaussian_mean_and_samples_are_not():
     torch.testing.assert_close(deterministic, mean)
     assert not torch.allclose(sample, mean)
     assert torch.backends.mkldnn.enabled  # the CPU one-step LSTM switch is restored
+
+
+def test_bf16_precision_runs_only_the_encoder_in_bfloat16_and_stays_close_to_fp32():
+    exact, env = make_model(**SMALL)
+    mixed, _ = make_model(**SMALL, precision="bf16")
+    mixed.load_state_dict(exact.state_dict())
+    seen = []
+    mixed.encoder.register_forward_hook(lambda module, args, out: seen.append(out.dtype))
+    obs = env.get_observations()
+    with torch.no_grad():
+        a, b = exact(obs), mixed(obs)
+        value = mixed.take_value(obs, None)
+    assert seen == [torch.bfloat16]
+    assert a.dtype == b.dtype == value.dtype == torch.float32
+    assert mixed.get_hidden_state()[0].dtype == torch.float32
+    torch.testing.assert_close(b, a, atol=2e-2, rtol=0.0)
+    assert not torch.equal(a, b)  # it did compute in bfloat16
+
+
+def test_precision_auto_follows_the_hardware_and_bad_values_raise():
+    model, env = make_model(**SMALL, precision="auto")
+    seen = []
+    model.encoder.register_forward_hook(lambda module, args, out: seen.append(out.dtype))
+    with torch.no_grad():
+        model(env.get_observations())
+    assert seen == [torch.bfloat16 if native_bf16(torch.device("cpu")) else torch.float32]
+    assert ModelConfig(preset="cpu").precision == "fp32"
+    with pytest.raises(ConfigError, match="precision"):
+        ModelConfig(preset="cpu", precision="fp16")
+    with pytest.raises(ModelError, match="precision"):
+        make_model(**SMALL, precision="half")
 
 
 def test_action_noise_comes_from_the_seed():
