@@ -216,6 +216,7 @@ class DepthLSTMModel(nn.Module):
         masks: torch.Tensor | None = None,
         hidden_state: HiddenState = None,
         stochastic_output: bool = False,
+        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Actions for one step ``obs`` [B] (advances the LSTM state) or a padded batch [T, N].
 
@@ -225,6 +226,8 @@ class DepthLSTMModel(nn.Module):
         masks : None in collection; ``[T, N]`` bool valid-step mask of the padded batch.
         hidden_state : LSTM (h, c) at the start of each padded trajectory (update only).
         stochastic_output : sample from the Gaussian (training) instead of returning its mean.
+        noise : standard-normal draws ``[B, output_dim]`` for the sample; None draws them from the
+            model's generator (a pipelined rollout draws a whole step's noise once and hands out rows).
 
         Returns
         -------
@@ -236,8 +239,15 @@ class DepthLSTMModel(nn.Module):
         if not stochastic_output:
             return mean
         self.distribution.update(mean)
-        noise = torch.randn(mean.shape, generator=self._generator_on(mean.device), device=mean.device, dtype=mean.dtype)
+        if noise is None:
+            noise = self.draw_noise(mean.shape)
         return mean + self.distribution.std * noise
+
+    def draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
+        """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""
+        weight = self.actor_head.weight
+        return torch.randn(tuple(shape), generator=self._generator_on(weight.device), device=weight.device,
+                           dtype=weight.dtype)
 
     def take_value(self, obs: TensorDict, masks: torch.Tensor | None) -> torch.Tensor | None:
         """The value of the last forward pass if it was on this ``obs`` object (and masks), else None.

@@ -174,11 +174,27 @@ class PhaseThreads:
         if self.done == 0:
             torch.set_num_threads(self.collect)
         result = self.env.step(actions)
+        self._stepped()
+        return result
+
+    def step_async(self, group: int, actions) -> None:
+        """The pipelined rollout's half step (policies.collection): a step starts with group 0."""
+        if self.done == 0 and group == 0:
+            torch.set_num_threads(self.collect)
+        self.env.step_async(group, actions)
+
+    def step_wait(self, group: int):
+        """... and ends with the last group's result."""
+        result = self.env.step_wait(group)
+        if group == len(self.env.step_groups) - 1:
+            self._stepped()
+        return result
+
+    def _stepped(self) -> None:
         self.done += 1
         if self.done == self.steps:
             self.done = 0
             torch.set_num_threads(self.update)
-        return result
 
     def get_observations(self):
         return self.env.get_observations()

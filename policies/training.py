@@ -43,6 +43,7 @@ import yaml
 from tensordict import TensorDict
 from tqdm import tqdm
 
+from policies.collection import PipelinedRollout, can_pipeline
 from policies.models import ENCODERS, PRECISIONS, ImageAugment, export_policy
 from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
@@ -198,6 +199,9 @@ class TrainConfig:
     device : "cpu", "cuda" or "cuda:N"; under torchrun "cuda" means the process's local GPU.
     log_interval : updates between rsl-rl's console summaries, >= 0 (0: none; TensorBoard is
         written every update), default 10.
+    pipelined_collection : act on one worker's envs while the others step
+        (:mod:`policies.collection`) when the env has two or more workers; default True. False
+        keeps rsl-rl's sequential rollout loop.
     ppo, model : :class:`PPOConfig`, :class:`ModelConfig`.
     """
 
@@ -208,6 +212,7 @@ class TrainConfig:
     checkpoint_every: int = 50
     device: str = "cpu"
     log_interval: int = 10
+    pipelined_collection: bool = True
     ppo: PPOConfig = field(default_factory=PPOConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
 
@@ -257,6 +262,7 @@ class TrainConfig:
         return {
             "num_steps_per_env": ppo.pop("num_steps_per_env"),
             "log_interval": self.log_interval,
+            "pipelined_collection": self.pipelined_collection,
             "obs_groups": {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)},
             "algorithm": {"class_name": "policies.training:SharedEncoderPPO", "optimizer": "adam", **ppo},
             "actor": {"class_name": "policies.models:DepthLSTMModel", **self.model.model_kwargs(),
@@ -320,6 +326,14 @@ def check_finite(name: str, tensor: torch.Tensor, where: str) -> None:
             f"{name} {where} contains NaN or inf in environment(s) {envs[:16]}"
             f"{' ...' if len(envs) > 16 else ''}; likely cause: {CAUSES.get(name, 'the environment')}"
         )
+
+
+def _check_arrival(name: str, value, where: str) -> None:
+    """The pipelined rollout's checks: observations with :func:`check_observations`, tensors finite."""
+    if name == "observations":
+        check_observations(value, where)
+    else:
+        check_finite(name, value, where)
 
 
 def check_observations(obs: TensorDict, where: str) -> None:
@@ -414,12 +428,17 @@ class NavRunner(OnPolicyRunner):
     ``current_learning_iteration`` counts completed updates (saved as ``iter`` in checkpoints).
     """
 
+    pipelined: bool = False
+    """Collect with :class:`policies.collection.PipelinedRollout` (set by :meth:`start` when the env
+    allows it and ``TrainConfig.pipelined_collection`` is on)."""
+
     def start(self, total_iterations: int) -> None:
         """Prepare to iterate: first observations, train mode, parameter broadcast, log writer."""
         self._obs = self.env.get_observations().to(self.device)
         check_observations(self._obs, "from get_observations()")
         self._start_iteration, self._total_iterations = self.current_learning_iteration, total_iterations
         self._episodes = _EpisodeStats(self.env.num_envs, self.device)
+        self.pipelined = bool(self.cfg.get("pipelined_collection", False)) and can_pipeline(self.alg, self.env)
         self.alg.train_mode()
         if self.is_distributed:
             self.alg.broadcast_parameters()
@@ -431,17 +450,25 @@ class NavRunner(OnPolicyRunner):
         episodes = self._episodes
         episodes.new_rollout()
         obs = self._obs
+
+        def logged(obs, rewards, dones, extras):
+            self.logger.process_env_step(rewards, dones, extras, None)
+            episodes.add(rewards, dones, extras.get("log"))
+
         with torch.inference_mode():
-            for _ in range(self.cfg["num_steps_per_env"]):
-                actions = self.alg.act(obs)
-                check_finite("actions", actions, "from the policy")
-                obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
-                check_observations(obs, "from step()")
-                check_finite("rewards", rewards, "from step()")
-                obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
-                self.alg.process_env_step(obs, rewards, dones, extras)
-                self.logger.process_env_step(rewards, dones, extras, None)
-                episodes.add(rewards, dones, extras.get("log"))
+            if self.pipelined:
+                obs = PipelinedRollout(self.alg, self.env, self.device).collect(
+                    obs, self.cfg["num_steps_per_env"], logged, _check_arrival)
+            else:
+                for _ in range(self.cfg["num_steps_per_env"]):
+                    actions = self.alg.act(obs)
+                    check_finite("actions", actions, "from the policy")
+                    obs, rewards, dones, extras = self.env.step(actions.to(self.env.device))
+                    check_observations(obs, "from step()")
+                    check_finite("rewards", rewards, "from step()")
+                    obs, rewards, dones = obs.to(self.device), rewards.to(self.device), dones.to(self.device)
+                    self.alg.process_env_step(obs, rewards, dones, extras)
+                    logged(obs, rewards, dones, extras)
             self.alg.compute_returns(obs)
         self._obs = obs
         collected = time.perf_counter()
