@@ -10,6 +10,10 @@ PPO, DD-PPO settings, 128 steps per rollout). Cases:
   few updates (on a CPU one update takes about a minute);
 
 on the CPU and, when CUDA is available, with the learner on the GPU (the environments stay on CPU).
+Rollouts are pipelined (``TrainConfig.pipelined_collection``: the policy acts on one worker's envs
+while the other steps); for the cpu preset the same case is also run with rsl-rl's sequential loop
+(``_sequential``) and with the bf16 encoder (``_bf16``, ``ModelConfig.precision``), and
+``ratio_pipelined_vs_sequential_cpu_preset`` compares the first two (same process, same machine load).
 
 Prints ``name: value`` lines per case: ``train_steps_per_s_<case>`` (environment steps per second
 of the measured updates, collection + update), ``collect_share_<case>`` / ``update_share_<case>``
@@ -61,12 +65,14 @@ def env_only(env: VecNavEnv, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int) -> dict:
+def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int,
+            pipelined: bool = True, precision: str = "fp32") -> dict:
     size, num_envs, workers, _ = CASES[preset]
     cores = os.cpu_count() or 1
     collect_threads, update_threads = (threads, threads) if threads else (max(1, cores - workers), cores)
     torch.set_num_threads(update_threads)  # as policies train
-    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, model=ModelConfig(preset=preset))
+    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, pipelined_collection=pipelined,
+                      model=ModelConfig(preset=preset, precision=precision))
     env = make_env(scenes, size, num_envs, workers)
     try:
         ceiling = env_only(env, env_seconds)
@@ -96,6 +102,8 @@ def main() -> int:
     parser.add_argument("--device", default="all", help="cpu, cuda or all (all: cpu, plus cuda when available)")
     parser.add_argument("--env-seconds", type=float, default=10.0, help="seconds of env-only stepping per case")
     parser.add_argument("--data-dir", default="runs/bench/data", help="where the apartment is generated")
+    parser.add_argument("--no-variants", action="store_true",
+                        help="skip the cpu preset's sequential and bf16 variants")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch threads of the learner in both phases (default: per phase, as policies train)")
     args = parser.parse_args()
@@ -106,11 +114,19 @@ def main() -> int:
     for preset in args.cases.split(","):
         for device in devices:
             name = f"{preset}_preset" + ("" if device == "cpu" else "_cuda")
-            figures = measure(scenes, preset, device, args.updates or CASES[preset][3], args.env_seconds,
-                              args.threads)
-            for key, value in figures.items():
-                text = f"{value:.3f}" if "share" in key else str(value) if isinstance(value, int) else f"{value:.1f}"
-                print(f"{key}_{name}: {text}", flush=True)
+            variants = [("", True, "fp32")]
+            if preset == "cpu" and device == "cpu" and not args.no_variants:
+                variants += [("_sequential", False, "fp32"), ("_bf16", True, "bf16")]
+            rates = {}
+            for tag, pipelined, precision in variants:
+                figures = measure(scenes, preset, device, args.updates or CASES[preset][3], args.env_seconds,
+                                  args.threads, pipelined, precision)
+                rates[tag] = figures["train_steps_per_s"]
+                for key, value in figures.items():
+                    text = f"{value:.3f}" if "share" in key else str(value) if isinstance(value, int) else f"{value:.1f}"
+                    print(f"{key}_{name}{tag}: {text}", flush=True)
+            if "_sequential" in rates:
+                print(f"ratio_pipelined_vs_sequential_{name}: {rates[''] / rates['_sequential']:.2f}", flush=True)
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -130,7 +130,7 @@ _KEEP_ON_RESUME = ("total_steps", "checkpoint_every", "device", "log_interval", 
 def train_config(args: argparse.Namespace):
     """The RunConfig of ``policies train`` arguments (preset defaults <- --config / stored run <- flags)."""
     from policies.run_config import RunConfig, merge, preset_defaults, read_yaml
-    from policies.training import ConfigError
+    from policies.train_config import ConfigError
 
     check_task(args.task)
     if args.preset is not None and args.preset not in PRESET_NAMES:
@@ -259,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as error:  # noqa: BLE001 - dynnav's own errors end in one line, others propagate
         if type(error).__module__.split(".")[0] not in PROJECT_PACKAGES:
             raise
-        from policies.training import ConfigError
+        from policies.train_config import ConfigError
 
         print(f"policies: error: {error}", file=sys.stderr)
         return 2 if isinstance(error, ConfigError) else 1

@@ -38,7 +38,7 @@ import numpy as np
 
 from policies.report import write_metrics_markdown
 from policies.run_setup import episode_seed, split_evenly
-from policies.training import ConfigError
+from policies.train_config import ConfigError
 
 BASELINES = ("random", "forward")
 
@@ -74,7 +74,7 @@ class _CheckpointPolicy:
 
         from augment import parse_stack
         from policies.models import DeterministicPolicy, DepthLSTMModel
-        from policies.training import OBS_GROUPS, ModelConfig
+        from policies.train_config import OBS_GROUPS, ModelConfig
 
         torch.set_num_threads(1)
         saved = torch.load(spec.checkpoint, map_location="cpu", weights_only=True)

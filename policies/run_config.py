@@ -33,7 +33,7 @@ from typing import Mapping
 import yaml
 
 from policies.envs.tasks import TASKS
-from policies.training import PRESETS, ConfigError, TrainConfig
+from policies.train_config import PRESETS, ConfigError, TrainConfig
 
 PRESET_DEFAULTS = {
     "cpu": {"depth_size": 64, "workers": 2,

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from policies.training import ConfigError
+from policies.train_config import ConfigError
 
 SPLIT_FOLDERS = ("train", "val", "val1", "val2", "test")
 
