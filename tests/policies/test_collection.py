@@ -129,3 +129,17 @@ def test_pipelining_needs_two_groups():
                 runner = build_runner(env, cfg, None)
             assert can_pipeline(runner.alg, env) is expected
     assert PipelinedRollout  # the public class the runner uses
+
+
+def test_phase_threads_switch_around_a_pipelined_rollout(monkeypatch):
+    seen = []
+    monkeypatch.setattr(torch, "set_num_threads", seen.append)
+    with VecNavEnv(DummyFactory(), num_envs=4, num_workers=2, seed=0) as vec:
+        env = PhaseThreads(vec, steps_per_rollout=2, collect=1, update=2)
+        for step in range(4):
+            for g, rows in enumerate(env.step_groups):
+                env.step_async(g, torch.zeros(len(rows), 2))
+            assert seen[-1] == 1  # collecting
+            for g in range(len(env.step_groups)):
+                env.step_wait(g)
+        assert seen == [1, 2, 1, 2]  # before each rollout's first half step, after its last
