@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import trimesh
 
 from scenekit import Scene, load_scene, pathfinding
 from scenekit.navmesh import NavMeshSettings, build_navmesh
@@ -25,11 +26,8 @@ TARGET_TRIANGLES = 200_000
 
 def box(lo, hi):
     """(8, 3) vertices and (12, 3) outward-wound faces of an axis-aligned box."""
-    (x0, y0, z0), (x1, y1, z1) = lo, hi
-    v = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], dtype=np.float64)
-    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
-    return v, f
+    mesh = trimesh.creation.box(bounds=np.array([lo, hi], dtype=np.float64))
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
 
 
 def grid_quad(x0, y0, x1, y1, z, n, up=True):

@@ -8,25 +8,14 @@ import pickle
 
 import numpy as np
 import pytest
-import trimesh
 
 from policies.envs import NavEnv, NavEnvConfig, NavEnvError
 from scenekit.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, save_episodes
+from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
 EASY = EpisodeSettings(ratio_threshold=1.0)  # keep straight episodes too: tiny rooms have few others
-
-
-def write_boxes(path, boxes):
-    """A .ply of axis-aligned boxes (x_min, y_min, z_min, x_max, y_max, z_max), z up."""
-    meshes = []
-    for x0, y0, z0, x1, y1, z1 in boxes:
-        box = trimesh.creation.box(extents=[x1 - x0, y1 - y0, z1 - z0])
-        box.apply_translation([(x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2])
-        meshes.append(box)
-    trimesh.util.concatenate(meshes).export(path)
-    return str(path)
 
 
 def room(width, depth, inside=(), x=0.0, wall=0.1, height=2.5):

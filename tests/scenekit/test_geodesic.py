@@ -13,22 +13,10 @@ import pytest
 from scenekit import Scene
 from scenekit import geodesic
 from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh
+from tests.meshes import box, quad
 
 R = NavMeshSettings().agent_radius
 TOLERANCE = 0.02  # the accuracy target: within 2 % of the true shortest path
-
-
-def quad(x0, y0, x1, y1, z=0.0):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float64)
-    return v, np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def box(lo, hi):
-    (x0, y0, z0), (x1, y1, z1) = lo, hi
-    v = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], dtype=np.float64)
-    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
-    return v, f
 
 
 def build(*parts, name="layout"):

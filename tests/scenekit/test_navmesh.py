@@ -11,24 +11,13 @@ from scenekit.heightfield import (
     drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors, rasterize_triangles,
 )
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh
+from tests.meshes import box, quad
 
 SETTINGS = NavMeshSettings()
 CS = SETTINGS.cell_size
 
 
 # ---------------------------------------------------------------- geometry
-def quad(x0, y0, x1, y1, z=0.0, up=True):
-    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float64)
-    f = np.array([[0, 1, 2], [0, 2, 3]])
-    return v, (f if up else f[:, ::-1])
-
-
-def box(lo, hi):
-    (x0, y0, z0), (x1, y1, z1) = lo, hi
-    v = np.array([[x, y, z] for z in (z0, z1) for y in (y0, y1) for x in (x0, x1)], dtype=np.float64)
-    f = np.array([[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
-                  [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]])
-    return v, f
 
 
 def ramp(length, width, rise, x0=0.0):

@@ -1,0 +1,27 @@
+"""Mesh builders shared by the tests: quads, boxes and box scenes on disk (z up, meters)."""
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+
+
+def quad(x0, y0, x1, y1, z=0.0, up=True) -> tuple[np.ndarray, np.ndarray]:
+    """(4, 3) vertices and (2, 3) faces of the horizontal rectangle [x0, x1] x [y0, y1] at height
+    ``z``, facing up (or down with ``up=False``)."""
+    v = np.array([[x0, y0, z], [x1, y0, z], [x1, y1, z], [x0, y1, z]], dtype=np.float64)
+    f = np.array([[0, 1, 2], [0, 2, 3]])
+    return v, (f if up else f[:, ::-1])
+
+
+def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
+    """(8, 3) vertices and (12, 3) outward-wound faces of the axis-aligned box from ``lo`` to ``hi``."""
+    mesh = trimesh.creation.box(bounds=np.array([lo, hi], dtype=np.float64))
+    return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+
+
+def write_boxes(path, boxes) -> str:
+    """A mesh file (format from the suffix, e.g. .ply) of axis-aligned boxes
+    (x_min, y_min, z_min, x_max, y_max, z_max), z up; returns the path as a string."""
+    meshes = [trimesh.creation.box(bounds=np.array([b[:3], b[3:]], dtype=np.float64)) for b in boxes]
+    trimesh.util.concatenate(meshes).export(path)
+    return str(path)
