@@ -14,13 +14,7 @@ GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
 SMALL = {"encoder_width": 8, "visual_features": 16, "state_features": 8, "rnn_hidden_dim": 16}
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny tensors: one intra-op thread is fastest and does not oversubscribe a busy machine."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
 
 
 def make_model(preset="cpu", size=48, num_envs=3, image_augment=None, seed=0, **overrides):

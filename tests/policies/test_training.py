@@ -30,13 +30,7 @@ TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_h
 SIZE = 40
 
 
-@pytest.fixture(autouse=True)
-def one_torch_thread():
-    """Tiny tensors: one intra-op thread is fastest and does not oversubscribe a busy machine."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
 
 
 def tiny_config(tmp_path, updates=2, num_envs=4, steps=8, **overrides):
