@@ -60,7 +60,7 @@ class PipelinedRollout:
         ``on_step(obs, rewards, dones, extras)`` is called once per full-batch step (logging);
         ``check(name, value, where)`` validates actions / observations / rewards as they arrive.
         """
-        alg, actor = self.alg, self.alg.actor
+        actor = self.alg.actor
         self._ensure_hidden(obs.batch_size[0])
         pending = {}  # group -> its transition pieces for the step being simulated
         noise = actor.draw_noise((obs.batch_size[0], self.env.num_actions))

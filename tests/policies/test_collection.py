@@ -7,7 +7,7 @@ import io
 import pytest
 import torch
 
-from policies.collection import PipelinedRollout, can_pipeline
+from policies.collection import can_pipeline
 from policies.envs.vec_env import VecNavEnv, VecNavEnvError
 from policies.train_run import PhaseThreads
 from policies.training import ModelConfig, PPOConfig, TrainConfig, build_runner
@@ -128,7 +128,6 @@ def test_pipelining_needs_two_groups():
             with contextlib.redirect_stdout(io.StringIO()):
                 runner = build_runner(env, cfg, None)
             assert can_pipeline(runner.alg, env) is expected
-    assert PipelinedRollout  # the public class the runner uses
 
 
 def test_phase_threads_switch_around_a_pipelined_rollout(monkeypatch):
