@@ -4,6 +4,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from scenekit.scene import Scene
+
 
 def quad(x0, y0, x1, y1, z=0.0, up=True) -> tuple[np.ndarray, np.ndarray]:
     """(4, 3) vertices and (2, 3) faces of the horizontal rectangle [x0, x1] x [y0, y1] at height
@@ -17,6 +19,13 @@ def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
     """(8, 3) vertices and (12, 3) outward-wound faces of the axis-aligned box from ``lo`` to ``hi``."""
     mesh = trimesh.creation.box(bounds=np.array([lo, hi], dtype=np.float64))
     return np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces)
+
+
+def scene_of(*parts, name: str = "test") -> Scene:
+    """One :class:`~scenekit.scene.Scene` from (vertices, faces) parts such as :func:`quad` and :func:`box`."""
+    offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+    return Scene.from_arrays(np.concatenate([v for v, _ in parts]),
+                             np.concatenate([f + o for (_, f), o in zip(parts, offsets)]), name=name)
 
 
 def write_boxes(path, boxes) -> str:

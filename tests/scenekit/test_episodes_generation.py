@@ -6,27 +6,11 @@ from scenekit.episodes import (
     EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, scene_seed, validate_episode,
 )
 from scenekit.navmesh import build_navmesh
-from scenekit.scene import Scene
-
-
-def _box(lo, hi):
-    x0, y0, z0 = lo
-    x1, y1, z1 = hi
-    v = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
-                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], dtype=float)
-    f = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
-                  [1, 2, 6], [1, 6, 5], [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
-    return v, f
+from tests.meshes import box, scene_of
 
 
 def _scene(boxes, name="rooms"):
-    vs, fs, n = [], [], 0
-    for lo, hi in boxes:
-        v, f = _box(lo, hi)
-        vs.append(v)
-        fs.append(f + n)
-        n += len(v)
-    return Scene.from_arrays(np.concatenate(vs), np.concatenate(fs), name=name)
+    return scene_of(*(box(lo, hi) for lo, hi in boxes), name=name)
 
 
 @pytest.fixture(scope="module")

@@ -10,22 +10,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenekit import Scene
 from scenekit import geodesic
 from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh
-from tests.meshes import box, quad
+from tests.meshes import box, quad, scene_of
 
 R = NavMeshSettings().agent_radius
 TOLERANCE = 0.02  # the accuracy target: within 2 % of the true shortest path
 
 
 def build(*parts, name="layout"):
-    verts, faces, offset = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    return build_navmesh(Scene.from_arrays(np.concatenate(verts), np.concatenate(faces), name=name))
+    return build_navmesh(scene_of(*parts, name=name))
 
 
 def wrap(a, b, center, r, outside):

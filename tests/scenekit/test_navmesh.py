@@ -6,12 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from scenekit import Scene, load_scene
+from scenekit import load_scene
 from scenekit.heightfield import (
     drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors, rasterize_triangles,
 )
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh
-from tests.meshes import box, quad
+from tests.meshes import box, quad, scene_of
 
 SETTINGS = NavMeshSettings()
 CS = SETTINGS.cell_size
@@ -24,15 +24,6 @@ def ramp(length, width, rise, x0=0.0):
     """A plane rising ``rise`` m over ``length`` m along x, facing up."""
     v = np.array([[x0, 0, 0], [x0 + length, 0, rise], [x0 + length, width, rise], [x0, width, 0]], dtype=np.float64)
     return v, np.array([[0, 1, 2], [0, 2, 3]])
-
-
-def scene(*parts, name="test"):
-    verts, faces, offset = [], [], 0
-    for v, f in parts:
-        verts.append(v)
-        faces.append(f + offset)
-        offset += len(v)
-    return Scene.from_arrays(np.concatenate(verts), np.concatenate(faces), name=name)
 
 
 def heightfield(sc, settings=SETTINGS):
@@ -71,7 +62,7 @@ def test_settings_from_dict_roundtrip_and_unknown_keys_fail_listing_valid_ones()
 
 # -------------------------------------------------------------------- stages
 def test_rasterize_floor_quad_gives_one_walkable_span_per_covered_column():
-    hf = heightfield(scene(quad(1.0, 1.0, 3.0, 2.0, z=0.5)))
+    hf = heightfield(scene_of(quad(1.0, 1.0, 3.0, 2.0, z=0.5)))
     assert len(hf.column) == 40 * 20  # exactly the columns inside, none on the border
     i, j = hf.column % 200, hf.column // 200
     assert (i.min(), i.max(), j.min(), j.max()) == (20, 59, 20, 39)
@@ -80,7 +71,7 @@ def test_rasterize_floor_quad_gives_one_walkable_span_per_covered_column():
 
 def test_rasterize_wall_on_a_grid_line_blocks_only_the_column_behind_it():
     # wall face at x = 2 facing -x (toward the free floor); the wall box is x in [2, 2.1]
-    hf = heightfield(scene(quad(0, 0, 4, 4), box((2.0, 0, 0), (2.1, 4, 2.0))))
+    hf = heightfield(scene_of(quad(0, 0, 4, 4), box((2.0, 0, 0), (2.1, 4, 2.0))))
     tall = hf.column[(hf.top_z > 1.0)] % 200
     assert set(np.unique(tall)) == {40, 41}  # columns [2.0, 2.05) and [2.05, 2.1)
     assert np.allclose(hf.top_z[hf.top_z > 1.0], 2.0)  # one solid span up to the wall's top
@@ -91,34 +82,34 @@ def test_rasterize_wall_on_a_grid_line_blocks_only_the_column_behind_it():
 
 @pytest.mark.parametrize("degrees,walkable", [(30.0, True), (44.0, True), (50.0, False)])
 def test_ramps_are_walkable_up_to_max_slope(degrees, walkable):
-    hf = heightfield(scene(ramp(2.0, 2.0, 2.0 * np.tan(np.radians(degrees)))))
+    hf = heightfield(scene_of(ramp(2.0, 2.0, 2.0 * np.tan(np.radians(degrees)))))
     assert len(hf.column) > 0
     assert hf.walkable.all() == walkable and hf.walkable.any() == walkable
 
 
 def test_downward_facing_floor_is_not_walkable_and_build_names_the_scene():
-    sc = scene(quad(0, 0, 4, 4, up=False), name="upside_down")
+    sc = scene_of(quad(0, 0, 4, 4, up=False), name="upside_down")
     assert not heightfield(sc).walkable.any()
     with pytest.raises(NavMeshError, match="upside_down.*no walkable floor"):
         build_navmesh(sc)
 
 
 def test_floor_inside_a_closed_box_resting_on_it_is_covered():
-    hf = heightfield(scene(quad(0, 0, 4, 4), box((1, 1, 0), (3, 3, 2.0))))
+    hf = heightfield(scene_of(quad(0, 0, 4, 4), box((1, 1, 0), (3, 3, 2.0))))
     inside = (hf.column % 200 == 40) & (hf.column // 200 == 40)
     assert hf.walkable[inside].tolist() == [False, True]  # floor covered by the box, box top walkable
 
 
 @pytest.mark.parametrize("ceiling,walkable", [(0.6, False), (0.75, False), (0.8, True), (1.0, True)])
 def test_walkable_spans_need_agent_height_of_headroom(ceiling, walkable):
-    sc = scene(quad(0, 0, 4, 4), quad(0, 0, 4, 4, z=ceiling, up=False))
+    sc = scene_of(quad(0, 0, 4, 4), quad(0, 0, 4, 4, z=ceiling, up=False))
     spans = filter_walkable_spans(heightfield(sc), SETTINGS.agent_height, SETTINGS.cell_height)
     assert (len(spans.column) == 80 * 80) == walkable and (len(spans.column) == 0) != walkable
 
 
 @pytest.mark.parametrize("step,linked", [(0.1, True), (0.2, True), (0.25, False), (0.4, False)])
 def test_neighbor_links_allow_steps_up_to_max_climb(step, linked):
-    spans, links = spans_and_links(scene(quad(0, 0, 4, 4), box((2.0, 0, 0), (4, 4, step))))
+    spans, links = spans_and_links(scene_of(quad(0, 0, 4, 4), box((2.0, 0, 0), (4, 4, step))))
     i = spans.column % 200
     low = np.flatnonzero((i == 39) & (spans.z < 0.01))  # last floor column before the step
     assert len(low) == 80
@@ -130,14 +121,14 @@ def test_neighbor_links_allow_steps_up_to_max_climb(step, linked):
 
 def test_neighbor_links_need_shared_headroom():
     # a 0.5 m high slab over half the floor: the floor under it has no headroom, so no links into it
-    spans, links = spans_and_links(scene(quad(0, 0, 4, 4), box((2.0, 0, 0.5), (4, 4, 0.6))))
+    spans, links = spans_and_links(scene_of(quad(0, 0, 4, 4), box((2.0, 0, 0.5), (4, 4, 0.6))))
     floor = spans.z < 0.01
     assert (spans.column[floor] % 200).max() == 39
     assert (links[floor & (spans.column % 200 == 39), 0] < 0).all()
 
 
 def test_erosion_shrinks_the_floor_by_the_agent_radius():
-    spans, links = spans_and_links(scene(quad(0, 0, 4, 4)))
+    spans, links = spans_and_links(scene_of(quad(0, 0, 4, 4)))
     keep = erode_walkable(spans.column, links, 200, CS, SETTINGS.agent_radius)
     i, j = spans.column[keep] % 200, spans.column[keep] // 200
     # Recast's rule: every point of a kept cell is >= radius from the edge -> ceil(0.18/0.05) = 4 cells go
@@ -147,7 +138,7 @@ def test_erosion_shrinks_the_floor_by_the_agent_radius():
 
 
 def test_erosion_rounds_outer_corners_like_a_disc():
-    spans, links = spans_and_links(scene(quad(0, 0, 4, 4)))
+    spans, links = spans_and_links(scene_of(quad(0, 0, 4, 4)))
     r = 0.5
     keep = erode_walkable(spans.column, links, 200, CS, r)
     kept = set(zip(spans.column[keep] % 200, spans.column[keep] // 200))
@@ -156,7 +147,7 @@ def test_erosion_rounds_outer_corners_like_a_disc():
 
 
 def test_islands_are_components_and_small_ones_are_dropped_largest_first():
-    sc = scene(quad(0, 0, 2, 2), quad(3, 0, 8, 5), quad(9, 9, 9.9, 9.9))
+    sc = scene_of(quad(0, 0, 2, 2), quad(3, 0, 8, 5), quad(9, 9, 9.9, 9.9))
     spans, links = spans_and_links(sc)
     keep = erode_walkable(spans.column, links, 200, CS, 0.1)
     labels = label_islands(links, keep)
@@ -168,7 +159,7 @@ def test_islands_are_components_and_small_ones_are_dropped_largest_first():
 
 
 def test_two_floors_stacked_are_both_kept_as_separate_islands_and_layers():
-    mesh = build_navmesh(scene(quad(0, 0, 4, 4), box((0, 0, 2.9), (4, 4, 3.0)), name="stacked"))
+    mesh = build_navmesh(scene_of(quad(0, 0, 4, 4), box((0, 0, 2.9), (4, 4, 3.0)), name="stacked"))
     assert len(mesh.islands) == 2
     assert sorted(round(isl.z_mean, 3) for isl in mesh.islands) == [0.0, 3.0]
     grids = mesh.layer_grids()
@@ -183,7 +174,7 @@ def test_two_floors_stacked_are_both_kept_as_separate_islands_and_layers():
 def test_stairs_join_two_levels_into_one_island_with_the_floor_under_the_landing():
     steps = [box((1.0 + 0.3 * k, 0, 0), (1.3 + 0.3 * k, 1.5, 0.15 * (k + 1))) for k in range(10)]
     landing = box((4.0, 0, 1.4), (7.0, 4.0, 1.5))
-    mesh = build_navmesh(scene(quad(0, 0, 8, 6), landing, *steps, name="stairs"))
+    mesh = build_navmesh(scene_of(quad(0, 0, 8, 6), landing, *steps, name="stairs"))
     top, below = [6.0, 2.0, 1.5], [6.0, 2.0, 0.0]
     assert mesh.is_navigable(top) and mesh.is_navigable(below)
     assert mesh.island_of(top) == mesh.island_of(below) == 0
@@ -195,7 +186,7 @@ def test_stairs_join_two_levels_into_one_island_with_the_floor_under_the_landing
 @pytest.fixture(scope="module")
 def room():
     """A 6 x 4 m room with a 1 x 1 m box and a separate 2 x 2 m platform floor."""
-    return build_navmesh(scene(quad(0, 0, 6, 4), box((2, 1, 0), (3, 2, 1.0)), quad(7, 0, 9, 2, z=0.5), name="room"))
+    return build_navmesh(scene_of(quad(0, 0, 6, 4), box((2, 1, 0), (3, 2, 1.0)), quad(7, 0, 9, 2, z=0.5), name="room"))
 
 
 def test_is_navigable_expects_points_on_the_floor(room):
@@ -294,7 +285,7 @@ def test_queries_after_load_are_bit_for_bit_the_same(room, tmp_path):
 
 def test_load_detects_a_stale_navmesh(room, tmp_path):
     room.save(tmp_path / "room")
-    other = scene(quad(0, 0, 3, 3), name="room")
+    other = scene_of(quad(0, 0, 3, 3), name="room")
     with pytest.raises(NavMeshError, match=f"is stale: built from {room.source_hash} but source is {other.source_hash}"):
         NavMesh.load(tmp_path / "room", scene=other)
     with pytest.raises(NavMeshError, match="is stale"):
