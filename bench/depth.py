@@ -16,6 +16,8 @@ Figures
   3 stacked cylinders each.
 - ``frame_ms_{level,tilted}_{0,12}cyl_128px_1thread``: a whole ``render`` call (CPU ms)
   without and with 12 pedestrians in front.
+- ``ns_per_ray_64px_1thread_{scene,floor_quad}``: CPU ns per pixel of a whole 64x64 ``render``
+  on the bench scene and on a 2-triangle floor quad (open3d's per-ray floor: the cast's overhead).
 
     python bench/depth.py [--quick]    # --quick: fewer repetitions
 """
@@ -144,6 +146,21 @@ def main() -> None:
                     sensor.render_batch(points[s:s + batch], yaws[s:s + batch])
 
                 print(f"fps_batch{batch}_{res}px_{tag}: {rate(call, window, per_core) * batch:.0f}")
+
+    # Cost per ray of the open3d cast on this scene, and its floor: the same 64x64 frame over a scene of
+    # one 20 x 20 m floor quad (2 triangles), where nothing but the per-ray overhead remains.
+    floor = Scene.from_arrays(np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0.0]]),
+                              np.array([[0, 1, 2], [0, 2, 3]]), "floor_quad")
+    for what, target in (("scene", scene), ("floor_quad", floor)):
+        sensor = DepthSensor(target, DepthSensorSettings(width=64, height=64, num_threads=1))
+        start = np.array([0.0, 0.0, 0.0]) if target is floor else None
+        i = iter(range(10**9))
+
+        def one():
+            k = next(i) % 400
+            sensor.render(points[k] if start is None else start, yaws[k])
+
+        print(f"ns_per_ray_64px_1thread_{what}: {1e9 / (rate(one, window) * 64 * 64):.0f}")
 
     for name, pitch in (("level", 0.0), ("tilted", -20.0)):
         sensor = DepthSensor(scene, DepthSensorSettings(pitch_deg=pitch, num_threads=1))

@@ -19,9 +19,13 @@ Prints ``name: value`` lines per case: ``train_steps_per_s_<case>`` (environment
 of the measured updates, collection + update), ``collect_share_<case>`` / ``update_share_<case>``
 (shares of that wall time), ``collect_s_per_update_<case>``, ``update_s_per_update_<case>``,
 ``env_only_steps_per_s_<case>`` (the same VecNavEnv stepped with random actions and no learner: the
-simulator's ceiling) and ``learner_threads_collect/update_<case>`` (torch threads of the learner in
-each phase, as ``policies train``: the cores the workers leave during rollouts, every core during
-updates; ``--threads N``: N in both). ``loadavg_1min`` says how busy the machine was.
+simulator's ceiling), ``env_core_ms_per_step_<case>`` / ``learner_core_ms_per_step_<case>`` (CPU
+time of the env workers / of the learner process, rollouts and updates together, per environment step
+over the measured updates), ``core_bound_steps_per_s_<case>`` (cores * 1000 / the sum of the two: the
+rate at which that work would just fill every core, whatever the overlap),
+``share_of_core_bound_<case>`` (the measured rate over that bound) and
+``learner_threads_collect/update_<case>`` (torch threads of the learner in each phase, as
+``policies train``: the cores the workers leave during rollouts, every core during updates; ``--threads N``: N in both). ``loadavg_1min`` says how busy the machine was.
 
     .venv/bin/python bench/train_throughput.py [--cases cpu,paper] [--updates N] [--device cpu|cuda|all]
 """
@@ -81,18 +85,45 @@ def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, 
         runner.start(1 + updates)
         runner.run_iteration()  # warm-up: first scene loads, allocator, oneDNN kernels
         collect = update = 0.0
+        workers_cpu, learner_cpu = cpu_seconds(env.worker_pids), time.process_time()
         for _ in range(updates):
             stats = runner.run_iteration()
             collect += stats.collect_seconds
             update += stats.update_seconds
+        workers_cpu, learner_cpu = cpu_seconds(env.worker_pids) - workers_cpu, time.process_time() - learner_cpu
     finally:
         env.close()
     steps = updates * cfg.ppo.num_steps_per_env * num_envs
     total = collect + update
+    env_ms, learner_ms = 1e3 * workers_cpu / steps, 1e3 * learner_cpu / steps
+    bound = 1e3 * cores / (env_ms + learner_ms) if env_ms + learner_ms > 0 else float("nan")
     return {"train_steps_per_s": steps / total, "collect_share": collect / total, "update_share": update / total,
             "collect_s_per_update": collect / updates, "update_s_per_update": update / updates,
-            "env_only_steps_per_s": ceiling, "learner_threads_collect": collect_threads,
-            "learner_threads_update": update_threads}  # fmt: skip
+            "env_only_steps_per_s": ceiling, "env_core_ms_per_step": env_ms, "learner_core_ms_per_step": learner_ms,
+            "core_bound_steps_per_s": bound, "share_of_core_bound": steps / total / bound,
+            "learner_threads_collect": collect_threads, "learner_threads_update": update_threads}  # fmt: skip
+
+
+def figure_text(key: str, value) -> str:
+    """A figure as printed: shares with 3 decimals, core-ms with 2, counts as they are, the rest with 1."""
+    if "share" in key:
+        return f"{value:.3f}"
+    if "core_ms" in key:
+        return f"{value:.2f}"
+    return str(value) if isinstance(value, int) else f"{value:.1f}"
+
+
+def cpu_seconds(pids) -> float:
+    """CPU seconds (user + system) the processes ``pids`` have used so far (Linux /proc; 0 where unreadable)."""
+    total = 0.0
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/stat") as handle:
+                fields = handle.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return total
 
 
 def main() -> int:
@@ -123,8 +154,7 @@ def main() -> int:
                                   args.threads, pipelined, precision)
                 rates[tag] = figures["train_steps_per_s"]
                 for key, value in figures.items():
-                    text = f"{value:.3f}" if "share" in key else str(value) if isinstance(value, int) else f"{value:.1f}"
-                    print(f"{key}_{name}{tag}: {text}", flush=True)
+                    print(f"{key}_{name}{tag}: {figure_text(key, value)}", flush=True)
             if "_sequential" in rates:
                 print(f"ratio_pipelined_vs_sequential_{name}: {rates[''] / rates['_sequential']:.2f}", flush=True)
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
