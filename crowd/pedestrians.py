@@ -50,13 +50,14 @@ walk is clamped to its segment's duration, so a pedestrian never overshoots a wa
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
 from crowd.collision import CrowdError, PedestrianCollisions
 from scenekit.actors import HUMAN_PARTS, ActorSet
+from scenekit.settings import checked_keys
 
 __all__ = ["ACTOR_SHAPES", "START_POSITIONS", "Crowd", "CrowdSettings", "CrowdError"]
 
@@ -158,13 +159,7 @@ class CrowdSettings:
     @classmethod
     def from_dict(cls, values: dict) -> "CrowdSettings":
         """Settings from a dict (e.g. YAML); unknown keys raise CrowdError listing the valid ones."""
-        if not isinstance(values, dict):
-            raise CrowdError(f"CrowdSettings.from_dict expects a dict, got {type(values).__name__}")
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(valid))
-        if unknown:
-            raise CrowdError(f"unknown CrowdSettings keys {unknown}; valid keys: {', '.join(valid)}")
-        return cls(**values)
+        return cls(**checked_keys(values, cls, CrowdError))
 
     @classmethod
     def from_yaml(cls, path) -> "CrowdSettings":

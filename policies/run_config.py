@@ -34,6 +34,7 @@ import yaml
 
 from policies.envs.tasks import TASKS
 from policies.train_config import PRESETS, ConfigError, TrainConfig
+from scenekit.settings import checked_keys
 
 PRESET_DEFAULTS = {
     "cpu": {"depth_size": 64, "workers": 2,
@@ -130,13 +131,8 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: Mapping) -> RunConfig:
         """Build from a mapping like ``config.yaml`` (``resolved`` ignored); unknown keys raise ConfigError."""
-        if not isinstance(data, Mapping):
-            raise ConfigError(f"a run config must be a mapping, got {type(data).__name__}")
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(str(key) for key in data if key not in names and key != "resolved")
-        if unknown:
-            raise ConfigError(f"unknown run config key(s) {unknown}; valid keys: {names}")
-        values = {key: value for key, value in data.items() if key != "resolved"}
+        values = checked_keys(data, cls, ConfigError, extra=("resolved",))
+        values.pop("resolved", None)
         if "train" not in values:
             raise ConfigError("run config: missing 'train' (the TrainConfig: out_dir, total_steps, ...)")
         values["train"] = TrainConfig.from_dict(values["train"])

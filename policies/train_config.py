@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from policies.models import ENCODERS, PRECISIONS
+from scenekit.settings import checked_keys
 
 OBS_GROUPS = ("depth", "state")
 """Observation groups the policy reads (actor and critic alike), in this order."""
@@ -227,12 +228,7 @@ class TrainConfig:
 
 
 def _from_dict(cls: type, data: object, where: str) -> object:
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: expected a mapping of {cls.__name__} fields, got {type(data).__name__}")
-    names = [f.name for f in fields(cls)]
-    unknown = sorted(str(key) for key in data if key not in names)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {unknown}; valid keys: {names}")
+    data = checked_keys(data, cls, ConfigError, where)
     hints = typing.get_type_hints(cls)
     kwargs = {
         key: _from_dict(hints[key], value, f"{where}.{key}") if is_dataclass(hints[key]) else value

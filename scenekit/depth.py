@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import NamedTuple, Protocol, runtime_checkable
 
@@ -55,6 +55,7 @@ from scenekit.actors import (
     ActorSet, DepthSensorError, checked_array, composite_general, composite_level, inverse_slopes,
 )
 from scenekit.scene import Scene
+from scenekit.settings import checked_keys
 
 __all__ = [
     "ActorSet", "CameraPose", "DepthSensor", "DepthSensorError", "DepthSensorSettings", "DepthSource",
@@ -166,17 +167,8 @@ class DepthSensorSettings:
 
         ``{"preset": "paper", "width": 160}`` starts from a preset and overrides fields.
         """
-        if not isinstance(values, Mapping):
-            raise DepthSensorError(f"depth sensor settings must be a mapping, got {type(values).__name__}")
-        values = dict(values)
+        values = checked_keys(values, cls, DepthSensorError, extra=("preset",))
         base = _preset(values.pop("preset", "default"))
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(valid))
-        if unknown:
-            raise DepthSensorError(
-                f"unknown depth sensor setting(s) {', '.join(map(repr, unknown))}; "
-                f"valid: preset, {', '.join(valid)}"
-            )
         base.update(values)
         return cls(**base)
 

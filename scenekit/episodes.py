@@ -24,10 +24,12 @@ import gzip
 import hashlib
 import json
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from scenekit.settings import checked_keys
 
 
 class EpisodeError(ValueError):
@@ -82,11 +84,8 @@ class EpisodeSettings:
 
     @classmethod
     def from_dict(cls, d: dict) -> "EpisodeSettings":
-        known = {f.name for f in fields(cls)}
-        unknown = set(d) - known
-        if unknown:
-            raise EpisodeError(f"unknown episode settings {sorted(unknown)}; valid: {sorted(known)}")
-        return cls(**d)
+        """Settings from a dict (e.g. YAML); unknown keys raise EpisodeError listing the valid ones."""
+        return cls(**checked_keys(d, cls, EpisodeError))
 
 
 @dataclass(frozen=True, eq=False)

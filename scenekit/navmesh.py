@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from math import floor
 from pathlib import Path
 
@@ -39,6 +39,7 @@ from scenekit.heightfield import (
     NavMeshError, column_rank, drop_small_islands, erode_walkable, filter_walkable_spans, label_islands,
     link_neighbors, rasterize_triangles,
 )
+from scenekit.settings import checked_keys
 
 __all__ = ["NavMeshSettings", "NavMeshError", "Island", "LayerGrids", "NavMesh", "build_navmesh",
            "label_islands", "drop_small_islands"]
@@ -95,11 +96,7 @@ class NavMeshSettings:
     @classmethod
     def from_dict(cls, d: dict) -> "NavMeshSettings":
         """Settings from a dict (e.g. YAML); unknown keys raise NavMeshError listing the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(d) - set(valid))
-        if unknown:
-            raise NavMeshError(f"unknown NavMeshSettings keys {unknown}; valid keys: {', '.join(valid)}")
-        return cls(**d)
+        return cls(**checked_keys(d, cls, NavMeshError))
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -16,6 +16,7 @@ from policies.envs.world import WorldSettings
 from scenekit.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings
 from scenekit.navmesh import NavMeshSettings
+from scenekit.settings import checked_keys
 
 __all__ = ["NavEnvError", "NavEnvConfig", "Box", "DEPTH_SOURCES"]
 
@@ -164,24 +165,14 @@ class NavEnvConfig:
     @classmethod
     def from_dict(cls, values: dict) -> "NavEnvConfig":
         """A config from a mapping (YAML); nested sections are mappings; unknown keys raise, listing the valid ones."""
-        if not isinstance(values, dict):
-            raise NavEnvError(f"NavEnvConfig.from_dict expects a mapping, got {type(values).__name__}")
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(valid))
-        if unknown:
-            raise NavEnvError(f"unknown NavEnvConfig keys {unknown}; valid: {', '.join(valid)}")
-        values = dict(values)
+        values = checked_keys(values, cls, NavEnvError)
         for name, kind in _NESTED.items():
             if isinstance(values.get(name), dict):
                 section = values[name]
                 if kind is DepthSensorSettings and "num_threads" not in section:
                     section = {"num_threads": 1, **section}  # the env's default (a worker process)
-                if kind is WorldSettings:
-                    extra = sorted(set(section) - {f.name for f in fields(kind)})
-                    if extra:
-                        raise NavEnvError(f"unknown WorldSettings keys {extra}; valid: "
-                                          f"{', '.join(f.name for f in fields(kind))}")
-                    values[name] = kind(**section)
+                if kind is WorldSettings:  # no from_dict of its own
+                    values[name] = kind(**checked_keys(section, kind, NavEnvError, f"NavEnvConfig.{name}"))
                 else:
                     values[name] = kind.from_dict(section)
         if "scenes" in values:

@@ -49,12 +49,13 @@ Same seed, same episode -> the same objects and poses, bit for bit.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from scenekit.actors import ActorSet
+from scenekit.settings import checked_keys
 
 __all__ = ["InteractiveError", "ObjectKind", "CATALOG", "InteractiveSettings", "Placement", "points_along",
            "place_objects", "object_actors", "in_view"]
@@ -200,11 +201,7 @@ class InteractiveSettings:
     @classmethod
     def from_dict(cls, values: dict) -> "InteractiveSettings":
         """Settings from a mapping (YAML); unknown keys raise, listing the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(valid))
-        if unknown:
-            raise InteractiveError(f"unknown InteractiveSettings keys {unknown}; valid: {', '.join(valid)}")
-        values = dict(values)
+        values = checked_keys(values, cls, InteractiveError)
         if isinstance(values.get("objects"), list):
             values["objects"] = tuple(values["objects"])
         return cls(**values)

@@ -60,8 +60,10 @@ pushing an object is no collision (I_col counts the static scene only).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import NamedTuple
+
+from scenekit.settings import checked_keys
 
 __all__ = ["TaskError", "TaskSettings", "StepFacts", "StepOutcome", "NavTask", "PointNavTask", "SocialNavTask",
            "InteractiveNavTask", "TASKS", "TERMINATIONS", "make_task", "LOCOBOT_MASS", "kinematic_disturbance",
@@ -132,11 +134,7 @@ class TaskSettings:
     @classmethod
     def from_dict(cls, values: dict) -> "TaskSettings":
         """Settings from a mapping; unknown keys raise TaskError listing the valid ones."""
-        valid = [f.name for f in fields(cls)]
-        unknown = sorted(set(values) - set(valid))
-        if unknown:
-            raise TaskError(f"unknown TaskSettings keys {unknown}; valid: {', '.join(valid)}")
-        return cls(**values)
+        return cls(**checked_keys(values, cls, TaskError))
 
 
 def _number(settings, name: str, low: float, high: float, low_open: bool = False) -> None:

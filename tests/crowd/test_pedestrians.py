@@ -142,8 +142,11 @@ def test_bad_settings_raise_naming_the_field(values, message):
 
 
 def test_from_dict_rejects_unknown_keys_listing_the_valid_ones(tmp_path):
-    with pytest.raises(CrowdError, match="min_endpoint_distance"):
+    with pytest.raises(CrowdError, match=r"CrowdSettings: unknown key\(s\) \['min_endpoint_distanse'\]; "
+                                         r"valid keys: .*'min_endpoint_distance'"):
         CrowdSettings.from_dict({"min_endpoint_distanse": 3.0})
+    with pytest.raises(CrowdError, match="CrowdSettings: expected a mapping of CrowdSettings fields, got list"):
+        CrowdSettings.from_dict([("max_tries", 5)])
     path = tmp_path / "crowd.yaml"
     path.write_text("min_endpoint_distance: 2.5\nmax_tries: 50\n")
     assert CrowdSettings.from_yaml(path) == CrowdSettings(min_endpoint_distance=2.5, max_tries=50)

@@ -164,7 +164,8 @@ def test_a_time_budget_stops_training_right_after_a_checkpoint(tmp_path):
 
 @pytest.mark.parametrize("change, message", [
     ({"task": "flynav"}, "valid tasks"), ({"preset": "gpu"}, "valid presets"), ({"depth_size": 8}, "depth_size"),
-    ({"augment": "blur"}, "not an operator"), ({"bogus": 1}, "unknown run config key"),
+    ({"augment": "blur"}, "not an operator"),
+    ({"bogus": 1}, r"RunConfig: unknown key\(s\) \['bogus'\]; valid keys: \['train', 'task', .*'resolved'\]"),
     ({"depth_size": 38, "augment": "crop"}, "the encoder would see 35x35 frames"),
 ])  # fmt: skip
 def test_bad_run_config_values_fail_naming_the_field(tmp_path, change, message):

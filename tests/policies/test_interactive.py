@@ -84,7 +84,8 @@ def test_a_heavier_robot_is_disturbed_less_by_the_same_push():
 def test_settings_list_the_valid_objects_and_keys():
     with pytest.raises(InteractiveError, match="valid: master_chef_can, cracker_box"):
         InteractiveSettings(objects=("cracker_box", "teapot"))
-    with pytest.raises(InteractiveError, match="valid: spacing, jitter"):
+    with pytest.raises(InteractiveError, match=r"InteractiveSettings: unknown key\(s\) \['spacng'\]; "
+                                               r"valid keys: .*'spacing', 'jitter'"):
         InteractiveSettings.from_dict({"spacng": 0.5})
     with pytest.raises(InteractiveError, match="substeps"):
         InteractiveSettings(substeps=0)

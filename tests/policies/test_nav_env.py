@@ -396,8 +396,10 @@ def test_bad_config_values_list_the_choices():
         NavEnvConfig(task="objectnav")
     with pytest.raises(NavEnvError, match="raycast, pybullet"):
         NavEnvConfig(depth_source="opengl")
-    with pytest.raises(NavEnvError, match="valid: scenes"):
+    with pytest.raises(NavEnvError, match=r"NavEnvConfig: unknown key\(s\) \['scene'\]; valid keys: \['scenes'"):
         NavEnvConfig.from_dict({"scene": ["a.glb"]})
+    with pytest.raises(NavEnvError, match=r"NavEnvConfig\.world: unknown key\(s\) \['speed'\]; valid keys: \["):
+        NavEnvConfig.from_dict({"world": {"speed": 1.0}})
     with pytest.raises(NavEnvError, match="stop_threshold"):
         NavEnvConfig(stop_threshold=1.0)
     with pytest.raises(NavEnvError, match="pedestrians"):

@@ -159,6 +159,7 @@ def test_task_settings_are_checked():
         TaskSettings(success_radius=0.0)
     with pytest.raises(TaskError, match="max_steps"):
         TaskSettings(max_steps=0)
-    with pytest.raises(TaskError, match="valid: success_radius"):
+    with pytest.raises(TaskError, match=r"TaskSettings: unknown key\(s\) \['succes_radius'\]; "
+                                        r"valid keys: \['success_radius'"):
         TaskSettings.from_dict({"succes_radius": 0.2})
     assert TaskSettings.from_dict({"max_steps": 10}).max_steps == 10

@@ -156,7 +156,8 @@ def test_min_depth_must_be_below_max_depth():
 def test_settings_from_dict_and_yaml(tmp_path):
     s = DepthSensorSettings.from_dict({"preset": "paper", "width": 160, "height": 90})
     assert (s.width, s.height, s.pitch_deg) == (160, 90, -20.0)
-    with pytest.raises(DepthSensorError, match=r"unknown depth sensor setting\(s\) 'widht'.*valid:.*width"):
+    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings: unknown key\(s\) \['widht'\]; "
+                                               r"valid keys: \['width', .*'preset'\]"):
         DepthSensorSettings.from_dict({"widht": 64})
     with pytest.raises(DepthSensorError, match="valid: default, habitat, paper"):
         DepthSensorSettings.preset("locobot")

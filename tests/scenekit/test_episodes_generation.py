@@ -70,5 +70,6 @@ def test_goal_on_another_island_is_rejected(two_rooms):
 def test_bad_settings():
     with pytest.raises(EpisodeError, match="min_geodesic < max_geodesic"):
         EpisodeSettings(min_geodesic=5, max_geodesic=2)
-    with pytest.raises(EpisodeError, match="unknown episode settings"):
+    with pytest.raises(EpisodeError, match=r"EpisodeSettings: unknown key\(s\) \['max_geodesik'\]; "
+                                           r"valid keys: .*'max_geodesic'"):
         EpisodeSettings.from_dict({"max_geodesik": 3})

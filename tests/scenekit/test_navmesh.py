@@ -56,7 +56,8 @@ def test_bad_settings_raise_naming_the_field(field, value):
 def test_settings_from_dict_roundtrip_and_unknown_keys_fail_listing_valid_ones():
     s = NavMeshSettings(agent_radius=0.1, cell_size=0.1)
     assert NavMeshSettings.from_dict(s.to_dict()) == s
-    with pytest.raises(NavMeshError, match="agent_radus.*valid keys: cell_size"):
+    with pytest.raises(NavMeshError, match=r"NavMeshSettings: unknown key\(s\) \['agent_radus'\]; "
+                                           r"valid keys: \['cell_size'"):
         NavMeshSettings.from_dict({"agent_radus": 0.1})
 
 
