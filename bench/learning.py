@@ -2,19 +2,27 @@
 
 Trains ``policies train``'s pipeline (run_training: VecNavEnv of NavEnvs, rsl-rl PPO, DD-PPO
 settings) on the first 8 training scenes of a dataset card (default procgen-scan, Gibson-4+-like
-homes) for ``--minutes``, then evaluates the final checkpoint deterministically on fixed episodes of
-held-out val1 scenes, together with the random-action and always-forward baselines on the same
-episodes (``policies eval``'s evaluation).
+homes) for ``--minutes``, then evaluates deterministically on fixed episodes of held-out scenes
+(``policies eval``'s evaluation):
+
+1. the final checkpoint on ``--val-scenes`` val1 scenes, with the random-action and always-forward
+   baselines on the same episodes (``agent`` / ``random`` / ``forward``);
+2. the paper's protocol (``policies select`` then ``policies eval``), when ``--select N`` > 0: N
+   checkpoints spread evenly over the run (the final one included) on those val1 episodes, the best
+   (success, then SPL, then the later) reported on ``--val-scenes`` val2 scenes, with the baselines
+   and the final checkpoint on the same val2 episodes (``val2_<policy>``).
 
 Prints ``name: value`` lines: ``curve_<k>_env_steps`` / ``curve_<k>_train_success`` /
 ``curve_<k>_train_return`` (about 10 points of the training curve: success and return of the
 episodes that ended in that rollout, smoothed over the neighbouring updates), then
 ``<policy>_success`` / ``<policy>_spl`` / ``<policy>_distance_to_goal`` / ``<policy>_collisions``
-for agent, random, forward, and ``train_env_steps``, ``train_minutes``, ``wall_minutes``,
-``loadavg_1min``. The run folder (``--out``) keeps config.yaml, progress.csv, TensorBoard logs,
-checkpoints and the evaluations.
+for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
+candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
+for selected, last, random, forward; then ``train_env_steps``, ``train_minutes``, ``wall_minutes``,
+``loadavg_1min`` (no ``train_minutes`` with ``--skip-training``). The run folder (``--out``) keeps config.yaml, progress.csv, TensorBoard logs,
+checkpoints and the evaluations; ``--skip-training`` evaluates the run already there.
 
-    .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30]
+    .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6]
 """
 from __future__ import annotations
 
@@ -30,7 +38,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from policies.evaluate import PolicySpec, evaluate, evaluation_pool  # noqa: E402
+from policies.evaluate import PolicySpec, evaluate, evaluation_pool, select_checkpoint  # noqa: E402
 from policies.report import read_progress, smooth  # noqa: E402
 from policies.run_config import RunConfig, merge, preset_defaults  # noqa: E402
 from policies.run_setup import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
@@ -51,21 +59,30 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     parser.add_argument("--out", default="runs/bench/learning", help="run folder (replaced)")
     parser.add_argument("--data-dir", default="runs/bench/data", help="generated scenes and navmeshes")
+    parser.add_argument("--select", type=int, default=6,
+                        help="checkpoints to select among on val1 for the val2 report (default 6; 0: skip)")
+    parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
     args = parser.parse_args()
 
     started = time.perf_counter()
     out = Path(args.out)
-    if out.exists():
-        shutil.rmtree(out)
     config = RunConfig.from_dict(merge(preset_defaults("cpu"), {
         "scenes": args.scenes, "split": "train", "num_train_scenes": args.train_scenes, "augment": args.augment,
         "workers": args.workers, "data_dir": args.data_dir,
         "train": {"total_steps": 10**9, "num_envs": args.envs, "seed": args.seed, "out_dir": str(out),
                   "checkpoint_every": 5},
     }))  # fmt: skip
-    train_start = time.perf_counter()
-    run_training(config, max_minutes=args.minutes, progress=True, command="bench/learning.py")
-    train_minutes = (time.perf_counter() - train_start) / 60
+    train_minutes = None
+    if args.skip_training:
+        if latest_checkpoint(out) is None:
+            parser.error(f"--skip-training: {out} holds no checkpoints")
+        config = RunConfig.from_yaml(out / "config.yaml")
+    else:
+        if out.exists():
+            shutil.rmtree(out)
+        train_start = time.perf_counter()
+        run_training(config, max_minutes=args.minutes, progress=True, command="bench/learning.py")
+        train_minutes = (time.perf_counter() - train_start) / 60
 
     series = read_progress(out)
     window = max(1, len(series["iteration"]) // 10)
@@ -75,32 +92,67 @@ def main() -> int:
         print(f"curve_{k + 1:03d}_train_success: {success[k]:.3f}")
         print(f"curve_{k + 1:03d}_train_return: {returns[k]:.3f}")
 
-    val = prepare_scenes(resolve_scenes(args.scenes, "val1", args.data_dir, limit=args.val_scenes), progress=False)
-    episodes = evaluation_episodes(val, args.episodes, seed=0, folder=out / "eval" / "episodes", progress=False)
-    env_config = nav_env_config(val, "pointnav", config.depth_size, seed=0, episodes=episodes)
     checkpoint = latest_checkpoint(out)
-    policies = {
-        "agent": PolicySpec("checkpoint", checkpoint=str(checkpoint), model=vars(config.train.model),
-                            augment=config.augment, depth_size=config.depth_size),
-        "random": PolicySpec("random", depth_size=config.depth_size),
-        "forward": PolicySpec("forward", depth_size=config.depth_size),
-    }  # fmt: skip
+    agent = lambda path: PolicySpec("checkpoint", checkpoint=str(path), model=vars(config.train.model),  # noqa: E731
+                                    augment=config.augment, depth_size=config.depth_size)
+    baselines = {"random": PolicySpec("random", depth_size=config.depth_size),
+                 "forward": PolicySpec("forward", depth_size=config.depth_size)}
+    val1 = split_config(args, config, "val1", out / "eval" / "episodes")
     pool = evaluation_pool(args.workers)
     try:
-        for name, spec in policies.items():
-            summary = evaluate(spec, env_config, out / "eval" / name, seed=0, workers=args.workers, plots=2,
-                               label=name, pool=pool)  # fmt: skip
-            for metric in ("success", "spl", "distance_to_goal", "collisions"):
-                print(f"{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}")
+        report(val1, {"agent": agent(checkpoint), **baselines}, out / "eval", "", args.workers, pool)
+        print(f"agent_checkpoint: {checkpoint.name}")
+        if args.select > 0:
+            candidates = spread(sorted((out / "checkpoints").glob("model_*.pt")), args.select)
+            results = {path.stem: evaluate(agent(path), val1, out / "eval" / "select" / path.stem, seed=0,
+                                           workers=args.workers, plots=0, label=path.stem, pool=pool)
+                       for path in candidates}  # fmt: skip
+            for name, result in results.items():
+                print(f"val1_{name}_success: {result['metrics']['success']['mean']:.3f}")
+                print(f"val1_{name}_spl: {result['metrics']['spl']['mean']:.3f}")
+            best = select_checkpoint(results)
+            print(f"selected_checkpoint: {best}")
+            print(f"selected_env_steps: {steps_at(series, best)}")
+            val2 = split_config(args, config, "val2", out / "eval-val2" / "episodes")
+            report(val2, {"selected": agent(out / "checkpoints" / f"{best}.pt"), "last": agent(checkpoint),
+                          **baselines}, out / "eval-val2", "val2_", args.workers, pool)  # fmt: skip
     finally:
         if pool is not None:
             pool.shutdown()
-    print(f"agent_checkpoint: {checkpoint.name}")
     print(f"train_env_steps: {int(series['env_steps'][-1])}")
-    print(f"train_minutes: {train_minutes:.1f}")
+    if not args.skip_training:
+        print(f"train_minutes: {train_minutes:.1f}")
     print(f"wall_minutes: {(time.perf_counter() - started) / 60:.1f}")
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
     return 0
+
+
+def split_config(args, config: RunConfig, split: str, episodes_folder: Path):
+    """The evaluation env config of the first ``--val-scenes`` scenes of ``split`` (fixed episodes, seed 0)."""
+    scenes = prepare_scenes(resolve_scenes(args.scenes, split, args.data_dir, limit=args.val_scenes), progress=False)
+    episodes = evaluation_episodes(scenes, args.episodes, seed=0, folder=episodes_folder, progress=False)
+    return nav_env_config(scenes, "pointnav", config.depth_size, seed=0, episodes=episodes)
+
+
+def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, pool) -> None:
+    """Evaluate each policy on ``env_config``'s episodes; print its success, SPL, distance and collisions."""
+    for name, spec in policies.items():
+        summary = evaluate(spec, env_config, folder / name, seed=0, workers=workers, plots=2, label=name, pool=pool)
+        for metric in ("success", "spl", "distance_to_goal", "collisions"):
+            print(f"{prefix}{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}", flush=True)
+
+
+def spread(checkpoints: list[Path], count: int) -> list[Path]:
+    """``count`` of ``checkpoints`` (sorted) evenly spread from the first to the last, the last included."""
+    picks = np.unique(np.linspace(len(checkpoints) - 1, 0, count).round().astype(int))
+    return [checkpoints[k] for k in picks]
+
+
+def steps_at(series: dict, checkpoint: str) -> int:
+    """Env steps at the end of the update a ``model_XXXX`` checkpoint was written after."""
+    iteration = int(checkpoint.split("_")[1])
+    rows = np.flatnonzero(np.asarray(series["iteration"]) == iteration)
+    return int(series["env_steps"][rows[0]]) if len(rows) else -1
 
 
 if __name__ == "__main__":
