@@ -19,8 +19,9 @@ episodes that ended in that rollout, smoothed over the neighbouring updates), th
 for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
 candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
 for selected, last, random, forward; then ``train_env_steps``, ``train_minutes``, ``wall_minutes``,
-``loadavg_1min`` (no ``train_minutes`` with ``--skip-training``). The run folder (``--out``) keeps config.yaml, progress.csv, TensorBoard logs,
-checkpoints and the evaluations; ``--skip-training`` evaluates the run already there.
+``loadavg_1min`` (no ``train_minutes`` with ``--skip-training``). The run folder (``--out``) keeps
+config.yaml, progress.csv, TensorBoard logs, checkpoints and the evaluations; ``--skip-training``
+evaluates the run already there.
 
     .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6]
 """
