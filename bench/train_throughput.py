@@ -14,6 +14,9 @@ Rollouts are pipelined (``TrainConfig.pipelined_collection``: the policy acts on
 while the other steps); for the cpu preset the same case is also run with rsl-rl's sequential loop
 (``_sequential``) and with the bf16 encoder (``_bf16``, ``ModelConfig.precision``), and
 ``ratio_pipelined_vs_sequential_cpu_preset`` compares the first two (same process, same machine load).
+``--repeats R`` runs R interleaved rounds of a case's variants and prints each variant's median round
+(lower median for even R) plus ``..._min`` / ``..._max`` of its rate: this VM's speed drifts by
+10-20% over minutes, more than the variants differ.
 
 Prints ``name: value`` lines per case: ``train_steps_per_s_<case>`` (environment steps per second
 of the measured updates, collection + update), ``collect_share_<case>`` / ``update_share_<case>``
@@ -137,7 +140,12 @@ def main() -> int:
                         help="skip the cpu preset's sequential and bf16 variants")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch threads of the learner in both phases (default: per phase, as policies train)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="rounds over a case's variants, interleaved (default 1); figures of each variant's "
+                             "median round, with _min / _max of its rate")  # fmt: skip
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats must be >= 1, got {args.repeats}")
     devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
     devices = [d for d in devices if d == "cpu" or torch.cuda.is_available()]
     scenes = prepare_scenes(resolve_scenes("procgen-mini", "train", args.data_dir, limit=1), progress=False)
@@ -148,13 +156,21 @@ def main() -> int:
             variants = [("", True, "fp32")]
             if preset == "cpu" and device == "cpu" and not args.no_variants:
                 variants += [("_sequential", False, "fp32"), ("_bf16", True, "bf16")]
+            rounds = {tag: [] for tag, _, _ in variants}
+            for _ in range(args.repeats):  # interleaved: a drift of the machine's speed hits every variant alike
+                for tag, pipelined, precision in variants:
+                    rounds[tag].append(measure(scenes, preset, device, args.updates or CASES[preset][3],
+                                               args.env_seconds, args.threads, pipelined, precision))
             rates = {}
-            for tag, pipelined, precision in variants:
-                figures = measure(scenes, preset, device, args.updates or CASES[preset][3], args.env_seconds,
-                                  args.threads, pipelined, precision)
+            for tag, results in rounds.items():
+                results = sorted(results, key=lambda figures: figures["train_steps_per_s"])
+                figures = results[(len(results) - 1) // 2]
                 rates[tag] = figures["train_steps_per_s"]
                 for key, value in figures.items():
                     print(f"{key}_{name}{tag}: {figure_text(key, value)}", flush=True)
+                if len(results) > 1:
+                    print(f"train_steps_per_s_{name}{tag}_min: {results[0]['train_steps_per_s']:.1f}")
+                    print(f"train_steps_per_s_{name}{tag}_max: {results[-1]['train_steps_per_s']:.1f}")
             if "_sequential" in rates:
                 print(f"ratio_pipelined_vs_sequential_{name}: {rates[''] / rates['_sequential']:.2f}", flush=True)
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")

@@ -18,6 +18,12 @@ action, as rsl-rl does after storing. The action noise of a step is drawn once f
 (:meth:`policies.models.DepthLSTMModel.draw_noise`), so for a given seed the actions equal the
 sequential loop's up to the float rounding of a smaller batch (tested).
 
+Measured (``bench/train_throughput.py --cases cpu --repeats 3``, 2 cores, 2 workers): no gain on 2
+cores, 577 against 579 steps/s for the sequential loop. The overlap fills the idle phases, but acting
+on half batches costs the learner ~0.1 core-ms more per step (1.53 against 1.41) and both cores were
+already nearly full. With more cores than workers + 1, or a GPU learner, it may pay (not measured:
+no GPU was lent).
+
 Used by :class:`policies.training.NavRunner` when the env has ``step_groups`` (two or more),
 ``step_async`` and ``step_wait``, and the algorithm has no RND module; otherwise the runner keeps
 rsl-rl's sequential loop.
