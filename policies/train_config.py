@@ -106,7 +106,8 @@ class ModelConfig:
         paper's). "bf16" / "auto" (bf16 where the device has it natively) run the encoder under
         autocast: on this 2-core AMX CPU the cpu preset's encoder forward is ~1.6x faster, its
         backward barely, the whole update 10-20%; end to end 625 against 577 steps/s
-        (``bench/train_throughput.py --repeats 3``). Learning under bf16 is not benchmarked.
+        (``bench/train_throughput.py --repeats 3``). Learning under bf16 has had one 30-minute
+        run (``bench/learning.py --precision bf16``), too little to compare with fp32.
     """
 
     preset: str = "paper"
