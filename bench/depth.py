@@ -153,12 +153,12 @@ def main() -> None:
                               np.array([[0, 1, 2], [0, 2, 3]]), "floor_quad")
     for what, target in (("scene", scene), ("floor_quad", floor)):
         sensor = DepthSensor(target, DepthSensorSettings(width=64, height=64, num_threads=1))
-        start = np.array([0.0, 0.0, 0.0]) if target is floor else None
+        spots = points if target is scene else np.zeros_like(points)  # the quad: always its center
         i = iter(range(10**9))
 
         def one():
             k = next(i) % 400
-            sensor.render(points[k] if start is None else start, yaws[k])
+            sensor.render(spots[k], yaws[k])
 
         print(f"ns_per_ray_64px_1thread_{what}: {1e9 / (rate(one, window) * 64 * 64):.0f}")
 

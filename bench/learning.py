@@ -21,9 +21,10 @@ candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<polic
 for selected, last, random, forward; then ``train_env_steps``, ``train_minutes``, ``wall_minutes``,
 ``loadavg_1min`` (no ``train_minutes`` with ``--skip-training``). The run folder (``--out``) keeps
 config.yaml, progress.csv, TensorBoard logs, checkpoints and the evaluations; ``--skip-training``
-evaluates the run already there.
+evaluates the run already there with its own config.yaml (the training options are then ignored).
 
-    .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6] [--precision bf16]
+    .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6]
+                                       [--precision bf16] [--skip-training]
 """
 from __future__ import annotations
 
@@ -63,7 +64,8 @@ def main() -> int:
     parser.add_argument("--select", type=int, default=6,
                         help="checkpoints to select among on val1 for the val2 report (default 6; 0: skip)")
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
-    parser.add_argument("--precision", default="fp32", help="encoder arithmetic: fp32 (default, the paper's), bf16, auto")
+    parser.add_argument("--precision", default="fp32",
+                        help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto")
     args = parser.parse_args()
 
     started = time.perf_counter()
@@ -72,7 +74,7 @@ def main() -> int:
         "scenes": args.scenes, "split": "train", "num_train_scenes": args.train_scenes, "augment": args.augment,
         "workers": args.workers, "data_dir": args.data_dir,
         "train": {"total_steps": 10**9, "num_envs": args.envs, "seed": args.seed, "out_dir": str(out),
-                  "checkpoint_every": 5, "model": {"preset": "cpu", "precision": args.precision}},
+                  "checkpoint_every": 5, "model": {"precision": args.precision}},
     }))  # fmt: skip
     train_minutes = None
     if args.skip_training:

@@ -28,7 +28,8 @@ over the measured updates), ``core_bound_steps_per_s_<case>`` (cores * 1000 / th
 rate at which that work would just fill every core, whatever the overlap),
 ``share_of_core_bound_<case>`` (the measured rate over that bound) and
 ``learner_threads_collect/update_<case>`` (torch threads of the learner in each phase, as
-``policies train``: the cores the workers leave during rollouts, every core during updates; ``--threads N``: N in both). ``loadavg_1min`` says how busy the machine was.
+``policies train``: the cores the workers leave during rollouts, every core during updates;
+``--threads N``: N in both). ``loadavg_1min`` says how busy the machine was.
 
     .venv/bin/python bench/train_throughput.py [--cases cpu,paper] [--updates N] [--device cpu|cuda|all]
 """
