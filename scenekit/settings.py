@@ -1,4 +1,4 @@
-"""Settings dataclasses from plain mappings (YAML sections): the one check of their keys.
+"""Settings dataclasses from plain mappings (YAML sections): the one check of their keys and ranges.
 
 Every settings class of dynnav (``NavMeshSettings``, ``EpisodeSettings``, ``DepthSensorSettings``,
 ``CrowdSettings``, ``TaskSettings``, ``NavEnvConfig``, ``TrainConfig``, ...) is a dataclass whose
@@ -8,14 +8,20 @@ file fails the same way everywhere, naming where, the bad keys and the valid one
     TaskSettings: unknown key(s) ['succes_radius']; valid keys: ['success_radius', ...]
     TrainConfig.ppo: unknown key(s) ['clip']; valid keys: ['clip_param', ...]
 
+Field values are checked with :func:`check_int`, :func:`check_real` and :func:`check_choice`, so a
+bad value fails the same way everywhere: ``RobotSpec.radius: expected a number in (0, 5], got -1``.
+
 (scenekit is the bottom of the package graph, so crowd and policies use it from here.)
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Collection, Mapping
 from dataclasses import fields
 
-__all__ = ["checked_keys"]
+import numpy as np
+
+__all__ = ["check_choice", "check_int", "check_real", "checked_keys"]
 
 
 def checked_keys(values: object, cls: type, error: type[Exception], where: str | None = None,
@@ -43,3 +49,36 @@ def checked_keys(values: object, cls: type, error: type[Exception], where: str |
     if unknown:
         raise error(f"{where}: unknown key(s) {unknown}; valid keys: {valid}")
     return dict(values)
+
+
+def check_int(owner: str, name: str, value: object, low: int, high: int, error: type[Exception]) -> int:
+    """``int(value)`` if ``value`` is an integer (not a bool) in ``[low, high]``.
+
+    Raises ``error("OWNER.NAME: expected an int in [LOW, HIGH], got VALUE")`` otherwise.
+    """
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
+        raise error(f"{owner}.{name}: expected an int in [{low}, {high}], got {value!r}")
+    return int(value)
+
+
+def check_real(owner: str, name: str, value: object, low: float, high: float, error: type[Exception],
+               low_open: bool = False, high_open: bool = False) -> float:  # fmt: skip
+    """``float(value)`` if ``value`` is a finite number (not a bool) in the interval from low to high.
+
+    ``low_open`` / ``high_open`` exclude the ends. Raises ``error("OWNER.NAME: expected a number
+    in (LOW, HIGH], got VALUE")`` otherwise (NaN and inf included).
+    """
+    ok = not isinstance(value, bool) and isinstance(value, (int, float, np.integer, np.floating))
+    ok = ok and math.isfinite(value)
+    ok = ok and (value > low if low_open else value >= low) and (value < high if high_open else value <= high)
+    if not ok:
+        interval = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
+        raise error(f"{owner}.{name}: expected a number in {interval}, got {value!r}")
+    return float(value)
+
+
+def check_choice(owner: str, name: str, value: object, choices: Collection, error: type[Exception]) -> object:
+    """``value`` if it is one of ``choices``; else ``error("OWNER.NAME: expected one of [...], got VALUE")``."""
+    if value not in choices:
+        raise error(f"{owner}.{name}: expected one of {list(choices)}, got {value!r}")
+    return value
