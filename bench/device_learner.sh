@@ -3,7 +3,7 @@
 #
 # What it measures: bench/learner_throughput.py on CUDA for the cpu preset (64x64) and the paper
 # preset (ResNet-18 + 2x LSTM 512, 128x128) at several environment counts, on the synthetic env
-# (policies.fake_env): the learner's side of "paper preset >= 5,000 steps/s on one H100". The real
+# (policies.envs.fake): the learner's side of "paper preset >= 5,000 steps/s on one H100". The real
 # environment cannot travel there: the device image has Python 3.12 and no open3d or pybullet, and
 # neither has a cp312 wheel on this machine's registries (pybullet would build from source).
 #

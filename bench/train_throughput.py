@@ -47,7 +47,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import torch  # noqa: E402
 
-from policies.env_factory import ShardedEnvFactory  # noqa: E402
+from policies.envs.factory import ShardedEnvFactory  # noqa: E402
 from policies.envs.vec_env import VecNavEnv  # noqa: E402
 from policies.run_setup import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
 from policies.train_run import PhaseThreads  # noqa: E402

@@ -20,12 +20,10 @@ import shlex
 import sys
 from pathlib import Path
 
-PRESET_NAMES = ("cpu", "paper")
+from policies.config import PRESETS
+from policies.errors import ConfigError, UsageError
+
 PROJECT_PACKAGES = ("policies", "scenekit", "crowd", "augment")
-
-
-class UsageError(Exception):
-    """A bad command-line argument: printed as ``policies: error: MESSAGE``, exit status 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -75,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenes", help="dataset card name or .yaml, or a folder of meshes (default procgen-mini)")
     p.add_argument("--split", help="split of the card / sub-folder (default train)")
     p.add_argument("--augment", help="augmentation spec, e.g. dyn:6+crop, dyn:0-12, cutout, none (default none)")
-    p.add_argument("--preset", help=f"model and run preset: {', '.join(PRESET_NAMES)} (default cpu)")
+    p.add_argument("--preset", help=f"model and run preset: {', '.join(PRESETS)} (default cpu)")
     p.add_argument("--steps", type=_steps, help="environment steps in total, e.g. 5e6 (default: the preset's)")
     p.add_argument("--envs", type=_int_at_least(1), help="environments per process (cpu 16, paper 8)")
     p.add_argument("--seed", type=_int_at_least(0), help="run seed (default 0)")
@@ -123,18 +121,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # ----- train -----
-_KEEP_ON_RESUME = ("total_steps", "checkpoint_every", "device", "log_interval", "workers", "learner_threads",
-                   "data_dir", "out_dir")
-
-
-def train_config(args: argparse.Namespace):
+def run_config_of(args: argparse.Namespace):
     """The RunConfig of ``policies train`` arguments (preset defaults <- --config / stored run <- flags)."""
-    from policies.run_config import RunConfig, merge, preset_defaults, read_yaml
-    from policies.train_config import ConfigError
+    from policies.config import RunConfig, changed_on_resume, merge, preset_defaults, read_yaml
 
     check_task(args.task)
-    if args.preset is not None and args.preset not in PRESET_NAMES:
-        raise UsageError(f"unknown preset {args.preset!r}; valid presets: {', '.join(PRESET_NAMES)}")
+    if args.preset is not None and args.preset not in PRESETS:
+        raise UsageError(f"unknown preset {args.preset!r}; valid presets: {', '.join(PRESETS)}")
     if args.out is None:
         raise UsageError("--out is required (the run folder, e.g. runs/my-run)")
     stored = Path(args.out) / "config.yaml"
@@ -166,12 +159,10 @@ def train_config(args: argparse.Namespace):
     except ConfigError as error:
         raise UsageError(str(error)) from None
     if args.resume and stored.is_file():
-        old, new = RunConfig.from_dict(base).to_dict(), config.to_dict()
-        changed = [k for k in old if k not in _KEEP_ON_RESUME and k != "train" and old[k] != new[k]]
-        changed += [f"train.{k}" for k in old["train"] if k not in _KEEP_ON_RESUME and old["train"][k] != new["train"][k]]
-        if changed:
-            raise UsageError(f"--resume: {', '.join(changed)} differ from {stored}; only "
-                             f"{', '.join(_KEEP_ON_RESUME)} may change when resuming")  # fmt: skip
+        try:
+            changed_on_resume(RunConfig.from_dict(base), config, stored)
+        except ConfigError as error:
+            raise UsageError(str(error)) from None
     return config
 
 
@@ -191,25 +182,22 @@ def check_device(device: str) -> None:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from policies.run_setup import resolve_scenes
-    from policies.training import ConfigError, latest_checkpoint
+    from policies.envs.scenes import resolve_scenes
+    from policies.train.checkpoints import latest_checkpoint, resume_checkpoint
 
-    config = train_config(args)
-    try:
+    config = run_config_of(args)
+    try:  # the light checks first: nothing generated, built or loaded yet
         resolve_scenes(config.scenes, config.split, config.data_dir, config.num_train_scenes)
+        resume_checkpoint(config.train.out_dir, args.resume)
     except ConfigError as error:
         raise UsageError(str(error)) from None
     check_device(config.train.device)
-    latest = latest_checkpoint(config.train.out_dir)
-    if latest is not None and not args.resume:
-        raise UsageError(f"{config.train.out_dir} already holds checkpoints (newest {latest.name}); "
-                         "add --resume to continue it or pick another --out")  # fmt: skip
-    from policies.train_run import distributed_rank, run_training
+    from policies.train.distributed import Distributed
+    from policies.train.runner import run_training
 
     command = shlex.join(["policies", *args.argv])
     run_training(config, resume=args.resume, max_minutes=args.max_minutes, progress=not args.quiet, command=command)
-    rank, _ = distributed_rank()
-    if rank == 0:
+    if Distributed.from_env().rank == 0:
         newest = latest_checkpoint(config.train.out_dir)
         print(f"run folder {config.train.out_dir}: newest checkpoint {newest.name if newest else 'none'}")
     return 0
@@ -217,7 +205,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 # ----- eval / select -----
 def cmd_eval(args: argparse.Namespace) -> int:
-    from policies.eval_run import EvalRequest, run_evaluation
+    from policies.evaluate.request import EvalRequest
+    from policies.evaluate.run import run_evaluation
 
     if (args.target is None) == (args.baseline is None):
         raise UsageError("give a run folder / checkpoint, or --baseline random|forward (one of them)")
@@ -228,7 +217,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
 
 def cmd_select(args: argparse.Namespace) -> int:
-    from policies.eval_run import EvalRequest, run_selection
+    from policies.evaluate.request import EvalRequest
+    from policies.evaluate.run import run_selection
 
     request = EvalRequest.from_args(args, select=True)
     selected = run_selection(request)
@@ -238,7 +228,7 @@ def cmd_select(args: argparse.Namespace) -> int:
 
 
 def _print_summary(summary: dict, out_dir: str, quiet: bool) -> None:
-    from policies.report import metrics_table
+    from policies.evaluate.report import metrics_table
 
     if not quiet:
         print(metrics_table({summary["label"]: summary["metrics"]}, {summary["label"]: summary["episodes"]}))
@@ -259,8 +249,6 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as error:  # noqa: BLE001 - dynnav's own errors end in one line, others propagate
         if type(error).__module__.split(".")[0] not in PROJECT_PACKAGES:
             raise
-        from policies.train_config import ConfigError
-
         print(f"policies: error: {error}", file=sys.stderr)
         return 2 if isinstance(error, ConfigError) else 1
     except KeyboardInterrupt:

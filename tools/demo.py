@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
 def write_report(out: Path, run_dir: Path, commands: list[str], train_seconds: float, eval_seconds: float,
                  total_seconds: float) -> Path:  # fmt: skip
     sys.path.insert(0, str(REPO))
-    from policies.report import plot_learning_curve, read_progress, write_comparison_report
+    from policies.evaluate.report import plot_learning_curve, read_progress, write_comparison_report
 
     results = {label: json.loads((out / folder / "metrics.json").read_text())
                for label, folder in (("trained agent (dyn:6)", "eval-agent"), ("random actions", "eval-random"),

@@ -1,16 +1,33 @@
 """Navigation environments: :class:`NavEnv` (one env: scenes, pybullet world, depth camera, pedestrians,
 task) built from a picklable :class:`NavEnvConfig`, and the vectorized wrapper in ``vec_env``.
 
-Modules: ``config`` (NavEnvConfig), ``proxy`` (the static collision proxy), ``world`` (sliding
-motion), ``tasks`` (reward, success, metrics), ``episode_source`` (scenes and episodes),
-``interactive`` (InteractiveNav's objects: catalog, placement, drawing), ``push_world`` (their
-pybullet dynamics), ``pybullet_camera`` (a pybullet ``DepthSource``), ``nav_env`` (the environment),
-``vec_env`` / ``workers`` (worker processes).
-"""
-from policies.envs.config import NavEnvConfig, NavEnvError
-from policies.envs.interactive import InteractiveSettings
-from policies.envs.nav_env import NavEnv
-from policies.envs.tasks import TASKS, TaskSettings
-from policies.envs.world import WorldSettings
+Modules: ``config`` (NavEnvConfig), ``scenes`` (the scenes of a split, navmesh caches, evaluation
+episodes, env configs), ``factory`` (the picklable ``make_env`` of the training envs), ``proxy`` (the
+static collision proxy), ``world`` (sliding motion), ``tasks`` (reward, success, metrics),
+``episode_source`` (scenes and episodes), ``interactive`` (InteractiveNav's objects: catalog,
+placement, drawing), ``push_world`` (their pybullet dynamics), ``pybullet_camera`` (a pybullet
+``DepthSource``), ``nav_env`` (the environment), ``vec_env`` / ``workers`` (worker processes),
+``fake`` (a cheap synthetic VecEnv for tests and benches).
 
-__all__ = ["NavEnv", "NavEnvConfig", "NavEnvError", "TASKS", "TaskSettings", "WorldSettings", "InteractiveSettings"]
+Names are imported on first use, so ``policies.envs.tasks`` or ``policies.envs.scenes`` load
+without pybullet or open3d.
+"""
+_LAZY = {
+    "NavEnv": "policies.envs.nav_env",
+    "NavEnvConfig": "policies.envs.config",
+    "NavEnvError": "policies.envs.config",
+    "InteractiveSettings": "policies.envs.interactive",
+    "TASKS": "policies.envs.tasks",
+    "TaskSettings": "policies.envs.tasks",
+    "WorldSettings": "policies.envs.world",
+    "VecNavEnv": "policies.envs.vec_env",
+}
+__all__ = sorted(_LAZY)
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -2,11 +2,8 @@
 """
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass, fields, replace
 from typing import NamedTuple
-
-import numpy as np
 
 from crowd.pedestrians import CrowdSettings
 from policies.envs.episode_source import EPISODE_ORDERS, SCENE_ORDERS
@@ -16,7 +13,9 @@ from policies.envs.world import WorldSettings
 from scenekit.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings
 from scenekit.navmesh import NavMeshSettings
-from scenekit.settings import checked_keys
+from scenekit.robot import LOCOBOT, RobotSpec
+from scenekit.seeding import env_shard_seed
+from scenekit.settings import check_int, check_real, checked_keys
 
 __all__ = ["NavEnvError", "NavEnvConfig", "Box", "DEPTH_SOURCES"]
 
@@ -36,7 +35,7 @@ class Box(NamedTuple):
     high: tuple
 
 
-_NESTED = {"depth": DepthSensorSettings, "navmesh": NavMeshSettings, "episode_settings": EpisodeSettings,
+_NESTED = {"depth": DepthSensorSettings, "robot": RobotSpec, "navmesh": NavMeshSettings, "episode_settings": EpisodeSettings,
            "task_settings": TaskSettings, "crowd": CrowdSettings, "world": WorldSettings,
            "interactive": InteractiveSettings}
 
@@ -67,14 +66,18 @@ class NavEnvConfig:
         Camera (default 128 x 128, 90 deg, level, 0-10 m, ``num_threads=1`` for a worker process).
     depth_source : str
         "raycast" (scenekit's open3d DepthSensor) or "pybullet" (``getCameraImage``, for comparison).
+    robot : RobotSpec
+        The agent: body radius / height, speed limits (m/s and rad/s at action 1), mass, camera
+        mount; default the LoCoBot (``scenekit.robot.LOCOBOT``). ``navmesh`` and ``depth`` must
+        agree with it (``NavMeshSettings.for_robot``, ``DepthSensorSettings.for_robot``).
     navmesh : NavMeshSettings
-        Navmesh build settings; its agent_radius / agent_height (LoCoBot 0.18 / 0.8 m) are the agent's.
+        Navmesh build settings; agent_radius / agent_height must be the robot's.
     navmesh_dir : str or None
         Navmesh cache folder; None = next to each mesh.
     episode_settings : EpisodeSettings
         Rules for on-the-fly episodes.
     task_settings : TaskSettings
-        Reward weights, success radius, 500-step limit, PSC radius, robot mass.
+        Reward weights, success radius, 500-step limit, PSC radius.
     crowd : CrowdSettings
         Pedestrian placement and shape.
     world : WorldSettings
@@ -82,10 +85,6 @@ class NavEnvConfig:
     interactive : InteractiveSettings
         InteractiveNav's objects: spacing and jitter along the path, catalog, physics substeps,
         friction, sleeping (used only by ``task="interactivenav"``).
-    max_linear_speed : float
-        m/s at action 1, (0, 5]; 0.5.
-    max_angular_speed : float
-        rad/s at action 1, (0, 2 pi]; pi / 2 (90 deg/s).
     step_seconds : float
         Control period, s, (0, 1]; 0.1 (10 Hz).
     stop_threshold : float
@@ -114,6 +113,7 @@ class NavEnvConfig:
     seed: int = 0
     depth: DepthSensorSettings = DepthSensorSettings(num_threads=1)
     depth_source: str = "raycast"
+    robot: RobotSpec = LOCOBOT
     navmesh: NavMeshSettings = NavMeshSettings()
     navmesh_dir: str | None = None
     episode_settings: EpisodeSettings = EpisodeSettings()
@@ -121,8 +121,6 @@ class NavEnvConfig:
     crowd: CrowdSettings = CrowdSettings()
     world: WorldSettings = WorldSettings()
     interactive: InteractiveSettings = InteractiveSettings()
-    max_linear_speed: float = 0.5
-    max_angular_speed: float = math.pi / 2
     step_seconds: float = 0.1
     stop_threshold: float = 0.1
     egomotion_noise: float = 0.0
@@ -148,17 +146,23 @@ class NavEnvConfig:
         for name, kind in _NESTED.items():
             if not isinstance(getattr(self, name), kind):
                 raise NavEnvError(f"NavEnvConfig.{name} must be {kind.__name__}, got {type(getattr(self, name)).__name__}")
+        robot, navmesh, depth = self.robot, self.navmesh, self.depth
+        if (navmesh.agent_radius, navmesh.agent_height) != (robot.radius, robot.height):
+            raise NavEnvError(f"NavEnvConfig.navmesh: agent_radius / agent_height {navmesh.agent_radius:g} / "
+                              f"{navmesh.agent_height:g} m differ from the robot's {robot.radius:g} / {robot.height:g} m "
+                              "(use NavMeshSettings.for_robot(robot))")  # fmt: skip
+        if (depth.sensor_height, depth.pitch_deg) != (robot.camera_height, robot.camera_pitch_deg):
+            raise NavEnvError(f"NavEnvConfig.depth: sensor_height / pitch_deg {depth.sensor_height:g} m / "
+                              f"{depth.pitch_deg:g} deg differ from the robot's camera mount {robot.camera_height:g} m / "
+                              f"{robot.camera_pitch_deg:g} deg (use DepthSensorSettings.for_robot(robot, ...))")  # fmt: skip
         if self.pedestrians is not None:
             _integer("pedestrians", self.pedestrians, 0, 100)
         _integer("seed", self.seed, 0, 2 ** 64 - 1)
         _integer("episodes_per_scene", self.episodes_per_scene, 1, 10 ** 9)
         _integer("scene_cache_size", self.scene_cache_size, 1, 10 ** 4)
-        for name, low, high, low_open in (("max_linear_speed", 0, 5, True), ("max_angular_speed", 0, 2 * math.pi, True),
-                                          ("step_seconds", 0, 1, True), ("egomotion_noise", 0, 1, False)):
+        for name, low, high, low_open in (("step_seconds", 0, 1, True), ("egomotion_noise", 0, 1, False)):
             _real(name, getattr(self, name), low, high, low_open)
-        _real("stop_threshold", self.stop_threshold, 0, 1, False)
-        if self.stop_threshold >= 1:
-            raise NavEnvError(f"NavEnvConfig.stop_threshold must be in [0, 1), got {self.stop_threshold!r}")
+        check_real("NavEnvConfig", "stop_threshold", self.stop_threshold, 0, 1, NavEnvError, high_open=True)
         if self.scene_scale is not None:
             _real("scene_scale", self.scene_scale, 0, 1e6, True)
 
@@ -193,19 +197,13 @@ class NavEnvConfig:
         _integer("count", count, 1, 10 ** 6)
         _integer("index", index, 0, count - 1)
         scenes = self.scenes[index::count] if len(self.scenes) >= count else self.scenes
-        seed = int(np.random.SeedSequence([self.seed, index]).generate_state(1, np.uint64)[0] >> np.uint64(1))
+        seed = env_shard_seed(self.seed, index)
         return replace(self, scenes=scenes, seed=seed)
 
 
 def _integer(name, value, low, high) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-        raise NavEnvError(f"NavEnvConfig.{name} must be an int in [{low}, {high}], got {value!r}")
+    check_int("NavEnvConfig", name, value, low, high, NavEnvError)
 
 
 def _real(name, value, low, high, low_open) -> None:
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-    if not (ok and (value > low if low_open else value >= low) and value <= high):
-        raise NavEnvError(f"NavEnvConfig.{name} must be a number in {'(' if low_open else '['}{low:g}, {high:g}], "
-                          f"got {value!r}")
-
-
+    check_real("NavEnvConfig", name, value, low, high, NavEnvError, low_open=low_open)

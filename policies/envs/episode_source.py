@@ -14,14 +14,14 @@ Episodes
   island fails at once with an :class:`~scenekit.episodes.EpisodeError` naming the file, the
   episode and the scene.
 - Or sampled on the fly with Habitat's rules (``scenekit.episodes.generate_episodes``), from a
-  generator derived from (seed, scene id, episode index) (:func:`episode_rng`).
+  generator derived from (seed, scene id, episode index) (:func:`scenekit.seeding.episode_stream_rng`).
 
 Which scene, which episode (:meth:`EpisodeSource.select`)
 ---------------------------------------------------------
 The scene follows a schedule over the env's resets (``counter``, independent of reset seeds):
 ``episodes_per_scene`` consecutive episodes per scene, scenes in config order
 (``scene_order="sequential"``) or in a fresh permutation per cycle drawn from the config seed
-(``"shuffle"``). Within the scene, the episode is drawn from :func:`episode_rng` ``(seed, scene,
+(``"shuffle"``). Within the scene, the episode is drawn from :func:`scenekit.seeding.episode_stream_rng` ``(seed, scene,
 index)``: a file episode picked uniformly (``episode_order="random"``), or a generated one.
 ``episode_order="sequential"`` instead walks the file's episodes in order (evaluation), the scene
 following the episode.
@@ -39,38 +39,15 @@ import numpy as np
 
 from scenekit.batch import ensure_navmesh, scene_name
 from scenekit.episodes import (EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, load_episodes,
-                               scene_seed, validate_episode)
+                               validate_episode)
 from scenekit.navmesh import NavMeshSettings, build_navmesh
 from scenekit.scene import load_scene
+from scenekit.seeding import episode_stream_rng, scene_schedule_rng
 
-__all__ = ["SCENE_ORDERS", "EPISODE_ORDERS", "SceneAssets", "EpisodeSource", "episode_rng", "card_scenes"]
+__all__ = ["SCENE_ORDERS", "EPISODE_ORDERS", "SceneAssets", "EpisodeSource"]
 
 SCENE_ORDERS = ("shuffle", "sequential")
 EPISODE_ORDERS = ("random", "sequential")
-#: Independent random streams of one episode (the spawn key's second entry).
-STREAMS = {"episode": 0, "pedestrians": 1, "egomotion": 2, "objects": 3}
-
-
-def episode_rng(seed: int, scene_id: str, index: int, stream: str = "episode") -> np.random.Generator:
-    """The generator of one stream of episode ``index`` of scene ``scene_id`` under ``seed``.
-
-    Built from ``scenekit.episodes.scene_seed(seed, scene_id)`` with spawn key ``(index, stream)``
-    (streams: "episode", "pedestrians", "egomotion", "objects"), so streams never share draws.
-    """
-    base = scene_seed(int(seed), scene_id)
-    return np.random.default_rng(np.random.SeedSequence(base.entropy, spawn_key=(int(index), STREAMS[stream])))
-
-
-def card_scenes(card_path: str | Path, split: str, out_dir: str | Path) -> tuple[str, ...]:
-    """Mesh paths of one split of a dataset card, generating missing scenes in ``out_dir``.
-
-    Call it once in the main process (not in every worker) and put the result in
-    ``NavEnvConfig.scenes``.
-    """
-    from scenekit.dataset_card import load_card
-
-    paths = load_card(card_path).split(split).materialize(out_dir, progress=False)
-    return tuple(str(p) for p in paths.values())
 
 
 @dataclass(eq=False)
@@ -243,7 +220,7 @@ class EpisodeSource:
         n = len(self._scheduled)
         cycle, position = divmod(int(counter) // self._per_scene, n)
         if self._scene_order == "shuffle":
-            rng = np.random.default_rng(np.random.SeedSequence([self._seed, cycle]))
+            rng = scene_schedule_rng(self._seed, cycle)
             position = int(rng.permutation(n)[position])
         return self._scheduled[position]
 
@@ -252,7 +229,7 @@ class EpisodeSource:
         if self.file_episodes and self._episode_order == "sequential":
             return self.by_index(int(counter) % len(self.file_episodes))
         assets = self.assets(self.scheduled_scene(counter))
-        rng = episode_rng(seed, assets.scene_id, index)
+        rng = episode_stream_rng(seed, assets.scene_id, index)
         if assets.episodes:
             return assets, assets.episodes[int(rng.integers(len(assets.episodes)))]
         found = generate_episodes(assets.navmesh, assets.path.name, 1, rng, self._episode_settings)

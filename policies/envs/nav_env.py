@@ -7,16 +7,16 @@ World frame: right-handed, z up, meters, seconds, radians.
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
 from crowd.pedestrians import Crowd
 from policies.envs.config import DEPTH_SOURCES, Box, NavEnvConfig, NavEnvError
-from policies.envs.episode_source import EpisodeSource, episode_rng
+from policies.envs.episode_source import EpisodeSource
 from policies.envs.tasks import StepFacts, make_task
 from policies.envs.world import World
 from scenekit.depth import DepthSensor
+from scenekit.seeding import episode_stream_rng
 
 __all__ = ["NavEnvError", "NavEnvConfig", "NavEnv", "Box", "DEPTH_SOURCES"]
 
@@ -26,13 +26,13 @@ class NavEnv:
 
     Action space
     ------------
-    ``(2,)`` float in [-1, 1] (clipped): linear velocity x ``max_linear_speed`` (0.5 m/s; negative
-    drives backwards) and angular velocity x ``max_angular_speed`` (90 deg/s, counter-clockwise),
+    ``(2,)`` float in [-1, 1] (clipped): linear velocity x ``robot.max_linear_speed`` (0.5 m/s; negative
+    drives backwards) and angular velocity x ``robot.max_angular_speed`` (90 deg/s, counter-clockwise),
     held for ``step_seconds`` (0.1 s) as an exact unicycle arc. Both |values| below
     ``stop_threshold`` (0.1, strictly) is the stop action: the agent does not move and the episode
     ends. Motion slides along the static scene (:mod:`policies.envs.world`).
 
-    Observations (dict of numpy arrays, as :mod:`policies.fake_env`)
+    Observations (dict of numpy arrays, as :mod:`policies.envs.fake`)
     ----------------------------------------------------------------
     =========  ===============  ===============================================================
     key        shape / dtype    meaning
@@ -91,25 +91,23 @@ class NavEnv:
     assets, episode, proxy
         The current scene's :class:`~policies.envs.episode_source.SceneAssets`, the current
         ``PointNavEpisode`` and its island's collision proxy (after the first reset).
-    timings : dict
-        Per-phase seconds spent in ``step`` (see ``__init__``).
     """
 
     def __init__(self, config: NavEnvConfig):
         if not isinstance(config, NavEnvConfig):
             raise NavEnvError(f"NavEnv expects a NavEnvConfig, got {type(config).__name__}")
         self.config = c = config
-        self.task = make_task(c.task, c.task_settings)
+        self.task = make_task(c.task, c.task_settings, c.robot)
         self._pedestrians = self.task.default_pedestrians if c.pedestrians is None else int(c.pedestrians)
         self.source = EpisodeSource(
             c.scenes, c.episodes, self._make_depth, c.navmesh, c.navmesh_dir, c.episode_settings, c.scene_order,
             c.episode_order, c.episodes_per_scene, c.scene_cache_size, c.seed, c.scene_dir, c.scene_up, c.scene_scale)
-        self.world = World(c.navmesh.agent_radius, c.navmesh.agent_height, c.world)
+        self.world = World(c.robot.radius, c.robot.height, c.world)
         self.objects = None
         if self.task.movable_objects:
             from policies.envs.push_world import PushWorld
 
-            self.objects = PushWorld(c.navmesh.agent_radius, c.navmesh.agent_height, c.task_settings.robot_mass,
+            self.objects = PushWorld(c.robot.radius, c.robot.height, c.robot.mass,
                                      c.step_seconds, c.interactive)
         h, w = c.depth.height, c.depth.width
         self.observation_space = {
@@ -117,13 +115,6 @@ class NavEnv:
             "state": Box((5,), np.float32, (0.0, -1.0, -1.0, -1.0, -1.0), (math.inf, 1.0, 1.0, 1.0, 1.0)),
         }
         self.action_space = Box((2,), np.float32, (-1.0, -1.0), (1.0, 1.0))
-        self.timings = dict.fromkeys(("crowd", "motion", "render", "task", "step"), 0.0)
-        """Seconds spent in ``step`` since construction, by phase: ``crowd`` (pedestrian motion, collision
-        check, actor set), ``motion`` (agent kinematics and collisions; InteractiveNav: the physics and
-        the objects' actor set), ``render`` (depth image, state,
-        NaN check), ``task`` (action check, geodesic, reward, info), ``step`` (all); ``steps`` counts the
-        calls. Wall-clock (``time.perf_counter``)."""
-        self.timings["steps"] = 0
         self._counter, self._seed, self._index = -1, int(c.seed), -1
         self._crowd = self._checker = None
         self._push = None  # InteractiveNav: the last step's PushStep
@@ -215,14 +206,14 @@ class NavEnv:
         self._goal_start = (cos0 * gx + sin0 * gy, -sin0 * gx + cos0 * gy)
         self._odometry = [0.0, 0.0, 0.0]
         seed, scene_id, index = self._seed, assets.scene_id, self._index
-        self._noise_rng = episode_rng(seed, scene_id, index, "egomotion") if self.config.egomotion_noise else None
+        self._noise_rng = episode_stream_rng(seed, scene_id, index, "egomotion") if self.config.egomotion_noise else None
         count = self._pedestrians
         if count:
             if self._crowd is None or self._crowd.navmesh is not navmesh or self._crowd.count != count:
                 c = self.config
-                self._crowd = Crowd(navmesh, count, c.max_linear_speed, c.max_angular_speed, c.crowd)
-                self._checker = self._crowd.collision_checker(c.navmesh.agent_radius, c.navmesh.agent_height)
-            self._crowd.reset(episode_rng(seed, scene_id, index, "pedestrians"), self._position, island)
+                self._crowd = Crowd(navmesh, count, robot=c.robot, settings=c.crowd)
+                self._checker = self._crowd.collision_checker(c.robot)
+            self._crowd.reset(episode_stream_rng(seed, scene_id, index, "pedestrians"), self._position, island)
             self._checker.update(xy, self._crowd.positions[:, :2])
             self._ped = self._checker.check()
         self._active = self._crowd if count else None
@@ -232,8 +223,8 @@ class NavEnv:
 
             shortest = episode.geodesic_distance if math.isfinite(episode.geodesic_distance) else geodesic
             placement = place_objects(navmesh, episode.start_position, episode.goal_position, island, float(shortest),
-                                      episode_rng(seed, scene_id, index, "objects"), self.config.interactive, xy,
-                                      self.config.navmesh.agent_radius)
+                                      episode_stream_rng(seed, scene_id, index, "objects"), self.config.interactive, xy,
+                                      self.config.robot.radius)
             objects.use(proxy)
             objects.reset(placement, xy, self._yaw)
             self._push = None
@@ -245,7 +236,6 @@ class NavEnv:
 
     def step(self, action):
         """Advance 0.1 s; returns ``(observation, reward, terminated, truncated, info)`` (class docstring)."""
-        t0 = time.perf_counter()
         if self._done:
             raise NavEnvError("step() called before reset() or after the episode ended; call reset()")
         try:
@@ -258,18 +248,16 @@ class NavEnv:
         c = self.config
         linear, angular = min(max(linear, -1.0), 1.0), min(max(angular, -1.0), 1.0)
         crowd = self._active
-        ta = time.perf_counter()
         if crowd is not None:
             crowd.step(c.step_seconds)
-        t1 = time.perf_counter()
         stopped = abs(linear) < c.stop_threshold and abs(angular) < c.stop_threshold
         x0, y0, yaw0 = self._xy[0], self._xy[1], self._yaw
         collided = backward = False
         self._push = None
         if not stopped:
-            turn = angular * c.max_angular_speed * c.step_seconds
+            turn = angular * c.robot.max_angular_speed * c.step_seconds
             half = 0.5 * turn
-            chord = linear * c.max_linear_speed * c.step_seconds * (math.sin(half) / half if half else 1.0)
+            chord = linear * c.robot.max_linear_speed * c.step_seconds * (math.sin(half) / half if half else 1.0)
             heading = yaw0 + half
             delta = (chord * math.cos(heading), chord * math.sin(heading))
             if self.objects is None:
@@ -284,13 +272,11 @@ class NavEnv:
         travelled = math.sqrt((x - x0) ** 2 + (y - y0) ** 2 + (z - self._z) ** 2)
         self._z = z
         self._position = position = np.array([x, y, z])
-        t2 = time.perf_counter()
         ped_collided, ped_distance = False, math.inf
         if crowd is not None:
             self._checker.update(self._xy, crowd.positions[:, :2])
             self._ped = self._checker.check()
             ped_collided, ped_distance = self._ped.collided, self._ped.min_center_distance
-        t3 = time.perf_counter()
         geodesic = self._field.distance(position)
         self._check_geodesic(geodesic, "step")
         goal = self.episode.goal_position
@@ -302,23 +288,12 @@ class NavEnv:
         self._previous_action = (linear, angular)
         self._flags = (collided, backward, stopped)
         self._done = outcome.terminated or outcome.truncated
-        t4 = time.perf_counter()
         actors = self._actors()
-        t5 = time.perf_counter()
         obs = self._observe(actors)
-        t6 = time.perf_counter()
         info = self._info()
         if self._done:
             info["termination"] = outcome.termination
             info["episode"] = self.task.metrics()
-        t7 = time.perf_counter()
-        timings = self.timings
-        timings["crowd"] += (t1 - ta) + (t3 - t2) + (t5 - t4)
-        timings["motion"] += t2 - t1
-        timings["task"] += (ta - t0) + (t4 - t3) + (t7 - t6)
-        timings["render"] += t6 - t5
-        timings["step"] += t7 - t0
-        timings["steps"] += 1
         return obs, outcome.reward, outcome.terminated, outcome.truncated, info
 
     # ----------------------------------------------------------------- internals

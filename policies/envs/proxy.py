@@ -40,12 +40,12 @@ from scipy import ndimage
 
 from scenekit.heightfield import rasterize_triangles
 
-__all__ = ["WorldError", "CollisionProxy", "build_collision_proxy", "island_floor", "obstacle_cells",
+__all__ = ["CollisionProxyError", "CollisionProxy", "build_collision_proxy", "island_floor", "obstacle_cells",
            "island_reach", "blocked_cells", "merge_rectangles"]
 
 
-class WorldError(ValueError):
-    """A collision world cannot be built or used; the message names the scene / island and why."""
+class CollisionProxyError(ValueError):
+    """A collision proxy cannot be built: the message names the scene / island and why."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -133,16 +133,16 @@ def build_collision_proxy(scene, navmesh, island: int, subdivision: int = 2) -> 
 
     Raises
     ------
-    WorldError
+    CollisionProxyError
         ``island`` is not an island of the navmesh.
     """
     t0 = time.perf_counter()
     s = navmesh.settings
     if isinstance(island, bool) or not isinstance(island, (int, np.integer)) or not 0 <= island < len(navmesh.islands):
-        raise WorldError(f"scene {navmesh.scene_name!r}: island must be an int in 0..{len(navmesh.islands) - 1}, "
+        raise CollisionProxyError(f"scene {navmesh.scene_name!r}: island must be an int in 0..{len(navmesh.islands) - 1}, "
                          f"got {island!r}")
     if isinstance(subdivision, bool) or not isinstance(subdivision, (int, np.integer)) or not 1 <= subdivision <= 8:
-        raise WorldError(f"subdivision must be an int in 1..8, got {subdivision!r}")
+        raise CollisionProxyError(f"subdivision must be an int in 1..8, got {subdivision!r}")
     margin = int(math.ceil((s.agent_radius + s.cell_size) / s.cell_size)) + 2
     origin, mask, floor, nearest = island_floor(navmesh, int(island), margin)
     obstacles = obstacle_cells(scene.triangles, origin, s.cell_size, s.cell_height, floor,

@@ -42,7 +42,7 @@ center distance over the episode) and ``psc`` = 1 - (steps with a pedestrian wit
 
 InteractiveNav adds iGibson's (2021, ``InteractiveNavRandomTask``) metrics, computed by the pure
 functions :func:`kinematic_disturbance`, :func:`dynamic_disturbance`, :func:`effort_efficiency` and
-:func:`interactive_navigation_score`, with M = ``robot_mass`` (2.4 kg), p = ``path_length``, T the
+:func:`interactive_navigation_score`, with M = the robot's mass (``RobotSpec.mass``, LoCoBot 2.4 kg), p = ``path_length``, T the
 steps and g = 9.8 m/s^2:
 
 - ``kinematic_disturbance`` = M p / (M p + sum_i m_i d_i), d_i the 2-D distance object i moved over
@@ -63,17 +63,16 @@ import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from scenekit.robot import LOCOBOT, RobotSpec
 from scenekit.settings import checked_keys
 
 __all__ = ["TaskError", "TaskSettings", "StepFacts", "StepOutcome", "NavTask", "PointNavTask", "SocialNavTask",
-           "InteractiveNavTask", "TASKS", "TERMINATIONS", "make_task", "LOCOBOT_MASS", "kinematic_disturbance",
+           "InteractiveNavTask", "TASKS", "TERMINATIONS", "make_task", "kinematic_disturbance",
            "dynamic_disturbance", "effort_efficiency", "interactive_navigation_score"]
 
 TERMINATIONS = ("success", "stopped_far", "pedestrian_collision", "timeout")
 #: kg: the LoCoBot's main body (its Kobuki base link in the public LoCoBot / Kobuki URDFs, "2.4/2.6 kg
 #: for small/big battery pack"). iGibson's metric reads the mass of one link of its LoCoBot URDF
-#: (``p.getDynamicsInfo(robot, 0)[0]``), not the whole robot's.
-LOCOBOT_MASS = 2.4
 #: m/s^2 in the dynamic disturbance (iGibson's 9.8).
 GRAVITY = 9.8
 
@@ -104,9 +103,6 @@ class TaskSettings:
         PSC radius (2-D center distance to a pedestrian), meters, (0, 10]; 0.5.
     end_on_pedestrian_collision : bool
         A pedestrian collision ends the episode as a failure; True (the paper).
-    robot_mass : float
-        The agent's mass, kg, (0, 1000]; :data:`LOCOBOT_MASS` (2.4). InteractiveNav's disturbance
-        metrics and the mass of its pushing body.
     """
 
     success_radius: float = 0.2
@@ -117,12 +113,10 @@ class TaskSettings:
     success_reward: float = 10.0
     personal_space: float = 0.5
     end_on_pedestrian_collision: bool = True
-    robot_mass: float = LOCOBOT_MASS
 
     def __post_init__(self):
         for name in ("success_radius", "personal_space"):
             _number(self, name, 0.0, 10.0, low_open=True)
-        _number(self, "robot_mass", 0.0, 1000.0, low_open=True)
         for name in ("slack_penalty", "backward_penalty", "collision_penalty", "success_reward"):
             _number(self, name, 0.0, 1e6)
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
@@ -212,10 +206,12 @@ class NavTask:
     #: The episode has movable objects the agent pushes (the environment places and simulates them).
     movable_objects = False
 
-    def __init__(self, settings: TaskSettings = TaskSettings()):
+    def __init__(self, settings: TaskSettings = TaskSettings(), robot: RobotSpec = LOCOBOT):
         if not isinstance(settings, TaskSettings):
             raise TaskError(f"task settings must be TaskSettings, got {type(settings).__name__}")
-        self.settings = settings
+        if not isinstance(robot, RobotSpec):
+            raise TaskError(f"task robot must be a scenekit.robot.RobotSpec, got {type(robot).__name__}")
+        self.settings, self.robot = settings, robot
         self.begin(1.0, 1.0, 0)
 
     def begin(self, geodesic: float, episode_geodesic: float, pedestrians: int, objects: int = 0) -> None:
@@ -371,7 +367,7 @@ class InteractiveNavTask(NavTask):
 
     def metrics(self) -> dict[str, float]:
         out = super().metrics()
-        mass = self.settings.robot_mass
+        mass = self.robot.mass
         kinematic = kinematic_disturbance(mass, out["path_length"], self._displacement)
         dynamic = dynamic_disturbance(mass, self._steps, self._force)
         efficiency = effort_efficiency(kinematic, dynamic)
@@ -386,8 +382,8 @@ class InteractiveNavTask(NavTask):
 TASKS = {cls.name: cls for cls in (PointNavTask, SocialNavTask, InteractiveNavTask)}
 
 
-def make_task(name: str, settings: TaskSettings = TaskSettings()) -> NavTask:
-    """The task called ``name`` (one of :data:`TASKS`)."""
+def make_task(name: str, settings: TaskSettings = TaskSettings(), robot: RobotSpec = LOCOBOT) -> NavTask:
+    """The task called ``name`` (one of :data:`TASKS`) for ``robot`` (its mass enters InteractiveNav's metrics)."""
     if name not in TASKS:
         raise TaskError(f"unknown task {name!r}; valid: {', '.join(TASKS)}")
-    return TASKS[name](settings)
+    return TASKS[name](settings, robot)

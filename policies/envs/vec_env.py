@@ -10,7 +10,7 @@ server (or "spawn"), never by forking this process, whose torch threads would no
 
 Observations (``TensorDict``, batch ``[num_envs]``, on ``device``, fresh tensors every step): one
 entry per key of the env's observation dict, ``[B, *shape]`` with the env's dtype; for NavEnv
-``depth`` [B, 1, H, W] float32 and ``state`` [B, 5] float32 (as :mod:`policies.fake_env`).
+``depth`` [B, 1, H, W] float32 and ``state`` [B, 5] float32 (as :mod:`policies.envs.fake`).
 Actions ``[B, num_actions]`` float32 go to each env unchanged (NavEnv clips them to [-1, 1]).
 
 Episodes
@@ -27,7 +27,7 @@ Episodes
   (which reads ``extras["episode"]`` instead when present) concatenates these tensors over the
   rollout and writes their mean as ``Episode/<metric>`` (keys without "/"): a mean over episodes,
   where per-step means would weight a step with one ended episode like a step with ten.
-  ``policies.training`` reads the same tensors. Episodes cut at ``max_episode_length`` before the
+  ``policies.train`` reads the same tensors. Episodes cut at ``max_episode_length`` before the
   env ends them itself carry no ``info["episode"]`` and add no metrics.
 - Seeds: episode ``e`` of env ``i`` is reset with a seed derived from ``(seed, i, e)``, so the same
   seed gives the same rollouts bit for bit for any ``num_workers``.
@@ -123,8 +123,6 @@ class VecNavEnv(VecEnv):
         self._block = None
         self._arrays: dict[str, np.ndarray] = {}
         self._local: EnvSlice | None = None
-        self._pending: dict[int, object] = {}  # group -> in-process reply (None: a worker's, not read yet)
-        self._group_obs: dict[int, TensorDict] = {}  # group -> observations newer than self._obs
         for name, value, low in (("num_envs", num_envs, 1), ("seed", seed, 0),
                                  ("max_episode_length", max_episode_length, 1), ("num_actions", num_actions, 1)):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
@@ -175,12 +173,6 @@ class VecNavEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         """The current observations, ``TensorDict`` batch ``[num_envs]`` (module docstring)."""
         self._check_open()
-        if self._group_obs:  # merged into a new TensorDict: ones handed out earlier stay unchanged
-            full = self._obs.clone()
-            for group, obs in self._group_obs.items():
-                rows = self.step_groups[group]
-                full[rows.start:rows.stop] = obs
-            self._obs, self._group_obs = full, {}
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
@@ -196,7 +188,6 @@ class VecNavEnv(VecEnv):
         extras ``{"time_outs": [num_envs] bool, "log": {metric: [episodes ended] float32}}``.
         """
         self._check_open()
-        self._check_no_pending("step()")
         actions = torch.as_tensor(actions)
         if tuple(actions.shape) != (self.num_envs, self.num_actions):
             raise VecNavEnvError(f"VecNavEnv.step: expected actions of shape ({self.num_envs}, {self.num_actions}), "
@@ -215,78 +206,8 @@ class VecNavEnv(VecEnv):
         dones = (terminated | truncated).to(self.device)
         time_outs = (truncated & ~terminated).to(self.device)
         self.episode_length_buf = torch.where(dones, 0, self.episode_length_buf.to(self.device) + 1)
-        self._obs, self._group_obs = self._observations(), {}
+        self._obs = self._observations()
         return self._obs, rewards, dones, {"time_outs": time_outs, "log": self._episode_log(ended)}
-
-    # ----- pipelined stepping (policies.collection) -----
-    @property
-    def step_groups(self) -> list[range]:
-        """Env index ranges that step independently: one per worker (all envs when in-process)."""
-        return [range(self.num_envs)] if self._local is not None else list(self.slices)
-
-    def step_async(self, group: int, actions: torch.Tensor) -> None:
-        """Start one step of the envs of ``step_groups[group]`` with ``actions`` [len(group), num_actions];
-        :meth:`step_wait` returns the result. Other groups may be stepping meanwhile (one worker each),
-        so the learner can act on one group's observations while the others simulate."""
-        self._check_open()
-        rows = self._group_rows(group)
-        if group in self._pending:
-            raise VecNavEnvError(f"VecNavEnv.step_async: group {group} is already stepping; call step_wait({group})")
-        actions = torch.as_tensor(actions)
-        if tuple(actions.shape) != (len(rows), self.num_actions):
-            raise VecNavEnvError(f"VecNavEnv.step_async: expected actions of shape ({len(rows)}, {self.num_actions}) "
-                                 f"for group {group}, got {tuple(actions.shape)}")  # fmt: skip
-        actions = actions.detach().to("cpu", torch.float32).numpy()
-        if not np.isfinite(actions).all():
-            bad = (rows.start + np.flatnonzero(~np.isfinite(actions).all(axis=1))).tolist()
-            raise VecNavEnvError(f"VecNavEnv.step_async: non-finite actions for envs {bad}")
-        window = slice(rows.start, rows.stop)
-        self._arrays["action"][window] = actions
-        self._arrays["force_truncate"][window] = (
-            self.episode_length_buf[window] + 1 >= self.max_episode_length).cpu().numpy()
-        if self._local is not None:
-            self._pending[group] = self._command(("step",), "step")[0]
-            return
-        try:
-            self._conns[group].send(("step",))
-        except (OSError, ValueError) as error:
-            raise self._fail(self._death(group, "step", f"its pipe is closed ({error})")) from None
-        self._pending[group] = None
-
-    def step_wait(self, group: int) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """The result of ``step_async(group, ...)``: :meth:`step`'s four values for that group's envs only
-        (batch ``len(step_groups[group])``). :meth:`get_observations` holds them once every group is back."""
-        self._check_open()
-        rows = self._group_rows(group)
-        if group not in self._pending:
-            raise VecNavEnvError(f"VecNavEnv.step_wait: group {group} is not stepping; call step_async first")
-        reply = self._pending.pop(group)
-        if self._local is None:
-            reply = self._collect("step", workers=[group])[0]
-        window = slice(rows.start, rows.stop)
-        terminated = torch.from_numpy(self._arrays["terminated"][window].copy())
-        truncated = torch.from_numpy(self._arrays["truncated"][window].copy())
-        rewards = torch.from_numpy(self._arrays["reward"][window].copy()).to(self.device)
-        dones = (terminated | truncated).to(self.device)
-        time_outs = (truncated & ~terminated).to(self.device)
-        length = self.episode_length_buf.to(self.device)
-        length[window] = torch.where(dones, 0, length[window] + 1)
-        self.episode_length_buf = length
-        data = {key: torch.from_numpy(self._arrays[f"obs/{key}"][window].copy()).to(self.device) for key in self._spec}
-        obs = TensorDict(data, batch_size=[len(rows)], device=self.device)
-        self._group_obs[group] = obs
-        return obs, rewards, dones, {"time_outs": time_outs, "log": self._episode_log([reply])}
-
-    def _group_rows(self, group: int) -> range:
-        groups = self.step_groups
-        if isinstance(group, bool) or not isinstance(group, (int, np.integer)) or not 0 <= group < len(groups):
-            raise VecNavEnvError(f"VecNavEnv: group must be an int in [0, {len(groups)}), got {group!r}")
-        return groups[group]
-
-    def _check_no_pending(self, what: str) -> None:
-        if self._pending:
-            raise VecNavEnvError(f"VecNavEnv.{what}: groups {sorted(self._pending)} are still stepping; "
-                                 "call step_wait for each first")
 
     # ----- extras -----
     def reset(self) -> TensorDict:
@@ -294,7 +215,7 @@ class VecNavEnv(VecEnv):
         self._check_open()
         self._command(("reset",), "reset")
         self.episode_length_buf = torch.zeros_like(self.episode_length_buf)
-        self._obs, self._group_obs = self._observations(), {}
+        self._obs = self._observations()
         return self._obs
 
     def call(self, method_name: str, args: Sequence = (), env_indices: Sequence[int] | None = None) -> list:
@@ -431,8 +352,6 @@ class VecNavEnv(VecEnv):
 
     def _command(self, command: tuple, what: str) -> list:
         """Send ``command`` to every worker (or run it in-process); their replies, in worker order."""
-        if self._pending and self._local is None:
-            self._check_no_pending(command[0])
         if self._local is not None:
             try:
                 return [self._local.handle(command)]

@@ -44,7 +44,7 @@ main -> worker                      worker -> main (after writing the shared buf
 
 Any failure answers ``("error", env_index or None, summary, traceback text or "")``,
 after which the worker waits for ``close``. Seeds: episode ``e`` of env ``i`` is reset with
-:func:`episode_seed` ``(seed, i, e)``, so a rollout does not depend on how envs are spread over workers.
+:func:`scenekit.seeding.training_episode_seed` ``(seed, i, e)``, so a rollout does not depend on how envs are spread over workers.
 """
 from __future__ import annotations
 
@@ -59,6 +59,8 @@ from multiprocessing.connection import Connection
 from typing import Callable, Mapping, Sequence
 
 import numpy as np
+
+from scenekit.seeding import training_episode_seed
 
 ALIGNMENT = 64
 """Byte alignment of each array in the shared block."""
@@ -84,12 +86,6 @@ class EnvFailure(Exception):
     def __init__(self, env_index: int | None, summary: str, trace: str = "") -> None:
         super().__init__(summary)
         self.env_index, self.summary, self.trace = env_index, summary, trace
-
-
-def episode_seed(seed: int, env_index: int, episode: int) -> int:
-    """Seed (63-bit int) passed to ``env.reset(seed=...)`` for episode ``episode`` of env ``env_index``."""
-    state = np.random.SeedSequence([seed, env_index, episode]).generate_state(2, np.uint64)
-    return int(state[0] >> np.uint64(1))
 
 
 def env_slices(num_envs: int, num_workers: int) -> list[range]:
@@ -141,7 +137,7 @@ class EnvSlice:
     ----------
     make_env : picklable callable, ``make_env(index) -> env`` (Gymnasium-style reset / step).
     env_indices : the global indices of this slice's envs.
-    seed : the VecNavEnv seed (see :func:`episode_seed`).
+    seed : the VecNavEnv seed (see :func:`scenekit.seeding.training_episode_seed`).
     worker : index of this slice's worker (its ``progress`` entry).
     """
 
@@ -261,7 +257,7 @@ class EnvSlice:
     def _reset(self, slot: int) -> Mapping:
         index = self.indices[slot]
         with self._running(index, "reset"):
-            result = self.envs[slot].reset(seed=episode_seed(self.seed, index, self.episodes[slot]))
+            result = self.envs[slot].reset(seed=training_episode_seed(self.seed, index, self.episodes[slot]))
             if not (isinstance(result, tuple) and len(result) == 2):
                 raise TypeError(f"reset() returned {type(result).__name__}, expected (obs, info)")
             return result[0]

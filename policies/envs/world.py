@@ -39,10 +39,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.envs.proxy import (CollisionProxy, WorldError, blocked_cells, build_collision_proxy, island_floor,
+from scenekit.robot import LOCOBOT
+from scenekit.settings import check_int, check_real
+from policies.envs.proxy import (CollisionProxy, CollisionProxyError, blocked_cells, build_collision_proxy, island_floor,
                                  island_reach, merge_rectangles, obstacle_cells)
 
-__all__ = ["WorldError", "WorldSettings", "pybullet_client", "proxy_boxes", "World", "CollisionProxy",
+__all__ = ["WorldError", "CollisionProxyError", "WorldSettings", "pybullet_client", "proxy_boxes", "World", "CollisionProxy",
            "build_collision_proxy", "island_floor", "obstacle_cells", "island_reach", "blocked_cells",
            "merge_rectangles"]
 
@@ -92,6 +94,10 @@ def pybullet_client():
 
 
 
+class WorldError(ValueError):
+    """A collision world setting or use is bad; the message names the setting / scene and why."""
+
+
 @dataclass(frozen=True)
 class WorldSettings:
     """How the agent's motion is resolved against the proxy.
@@ -120,15 +126,10 @@ class WorldSettings:
 
     def __post_init__(self):
         for name, low, high in (("skin", 0.0, 0.01), ("collision_tolerance", 0.0, 0.01)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not low < value <= high:
-                raise WorldError(f"WorldSettings.{name} must be a number in ({low:g}, {high:g}] m, got {value!r}")
-            object.__setattr__(self, name, float(value))
-        for name, low, high in (("max_iterations", 1, 16), ("cache_size", 1, 256),
-                                ("proxy_subdivision", 1, 8)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-                raise WorldError(f"WorldSettings.{name} must be an int in [{low}, {high}], got {value!r}")
+            value = check_real("WorldSettings", name, getattr(self, name), low, high, WorldError, low_open=True)
+            object.__setattr__(self, name, value)
+        for name, low, high in (("max_iterations", 1, 16), ("cache_size", 1, 256), ("proxy_subdivision", 1, 8)):
+            check_int("WorldSettings", name, getattr(self, name), low, high, WorldError)
 
 
 
@@ -177,14 +178,14 @@ class World:
     Parameters
     ----------
     agent_radius, agent_height : float
-        The agent cylinder, meters (LoCoBot 0.18 and 0.8; use the navmesh's settings).
+        The agent cylinder, meters (default the LoCoBot's, ``scenekit.robot.LOCOBOT``; the env passes its robot's).
     settings : WorldSettings
 
     Usage: :meth:`use` a proxy for the episode's island, :meth:`place` the start, then
     :meth:`move` every step. Positions are (2,) float64 (x, y), meters, world frame.
     """
 
-    def __init__(self, agent_radius: float = 0.18, agent_height: float = 0.8,
+    def __init__(self, agent_radius: float = LOCOBOT.radius, agent_height: float = LOCOBOT.height,
                  settings: WorldSettings = WorldSettings()):
         import pybullet
 

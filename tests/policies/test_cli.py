@@ -12,11 +12,11 @@ import pytest
 import torch
 import yaml
 
-import policies.eval_run
-import policies.run_setup
-import policies.train_run
+import policies.envs.scenes
+import policies.evaluate.run
+import policies.train.runner
 from policies.cli import main
-from policies.training import latest_checkpoint
+from policies.train import latest_checkpoint
 
 TINY = {"train": {"ppo": {"num_steps_per_env": 8},
                   "model": {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}}}
@@ -27,8 +27,8 @@ def forbid_heavy_work(monkeypatch):
     def heavy(*args, **kwargs):
         raise AssertionError("heavy work started before the arguments were checked")
 
-    for module, name in ((policies.train_run, "run_training"), (policies.run_setup, "prepare_scenes"),
-                         (policies.eval_run, "run_evaluation"), (policies.eval_run, "run_selection")):
+    for module, name in ((policies.train.runner, "run_training"), (policies.envs.scenes, "prepare_scenes"),
+                         (policies.evaluate.run, "run_evaluation"), (policies.evaluate.run, "run_selection")):
         monkeypatch.setattr(module, name, heavy)
 
 

@@ -4,10 +4,11 @@ import torch
 from torch import nn
 
 from augment import Crop
-from policies.fake_env import FakeNavVecEnv
+from policies.envs.fake import FakeNavVecEnv
 from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError, SharedCritic, export_policy, native_bf16
-from policies.resnet import BasicBlock, ResNetEncoder
-from policies.training import ConfigError, ModelConfig
+from policies.models.encoders import BasicBlock, ResNetEncoder
+from policies.config import ModelConfig
+from policies.errors import ConfigError
 from rsl_rl.utils import split_and_pad_trajectories
 
 GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}

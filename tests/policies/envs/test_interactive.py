@@ -11,7 +11,8 @@ import pytest
 from policies.envs import NavEnv, NavEnvConfig
 from policies.envs.interactive import (CATALOG, InteractiveError, InteractiveSettings, in_view, object_actors,
                                        place_objects, points_along)
-from policies.envs.tasks import (LOCOBOT_MASS, InteractiveNavTask, StepFacts, TaskSettings, dynamic_disturbance,
+from scenekit.robot import LOCOBOT, RobotSpec
+from policies.envs.tasks import (InteractiveNavTask, StepFacts, TaskSettings, dynamic_disturbance,
                                  effort_efficiency, interactive_navigation_score, kinematic_disturbance)
 from scenekit.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
@@ -53,7 +54,7 @@ def test_effort_efficiency_is_the_mean_and_ins_the_balance_with_spl():
 
 def test_the_task_accumulates_displacements_and_forces_into_the_metrics():
     task = InteractiveNavTask(TaskSettings())
-    assert task.settings.robot_mass == LOCOBOT_MASS == 2.4
+    assert task.robot is LOCOBOT and task.robot.mass == 2.4
     task.begin(1.0, 1.0, 0, objects=3)
     script = [(0.95, 0.05, 0.0, 0.0), (0.90, 0.05, 0.2055, 4.0), (0.85, 0.05, 0.1, 6.0), (0.15, 0.0, 0.0, 0.0)]
     for k, (geodesic, travelled, displacement, force) in enumerate(script):
@@ -73,7 +74,7 @@ def test_the_task_accumulates_displacements_and_forces_into_the_metrics():
 
 
 def test_a_heavier_robot_is_disturbed_less_by_the_same_push():
-    light, heavy = InteractiveNavTask(TaskSettings(robot_mass=1.0)), InteractiveNavTask(TaskSettings(robot_mass=10.0))
+    light, heavy = InteractiveNavTask(TaskSettings(), RobotSpec(mass=1.0)), InteractiveNavTask(TaskSettings(), RobotSpec(mass=10.0))
     for task in (light, heavy):
         task.begin(1.0, 1.0, 0)
         task.step(StepFacts(True, False, False, 1.0, 1.0, 0.5, object_displacement=0.2, contact_force=5.0))

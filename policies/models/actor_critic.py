@@ -6,7 +6,7 @@ Network (the paper's "Network Architecture and Training")::
     state [B, 5] -> Linear, ReLU -------------------------------------------------------+-> LSTM
     LSTM -> actor head (Gaussian mean, learned state-independent std) and critic head (value)
 
-Encoders: ``"resnet18"`` (paper: DD-PPO half-width ResNet-18 with GroupNorm, :mod:`policies.resnet`)
+Encoders (:mod:`policies.models.encoders`): ``"resnet18"`` (paper: DD-PPO half-width ResNet-18 with GroupNorm)
 and ``"nature_cnn"`` (3 convolutions 32-64-64, kernels 8/4/3, strides 4/2/1, for CPU training).
 
 One network, two heads, and how rsl-rl sees it
@@ -28,7 +28,7 @@ applied per model, and the encoder still runs twice per step. Here instead:
 So the optimizer holds each parameter once (the critic contributes none), clipping (max grad norm)
 covers the whole network, the encoder runs once per collection step and once per minibatch, the
 value loss trains the shared encoder and LSTM, checkpoints hold the network once, and distributed
-gradient averaging sees each gradient once. :class:`policies.training.SharedEncoderPPO` builds the
+gradient averaging sees each gradient once. :class:`policies.train.ppo.SharedEncoderPPO` builds the
 pair; the critic stores no hidden state, so rsl-rl's storage keeps the LSTM state once.
 
 Update minibatches (rsl-rl's recurrent generator) arrive padded, observations ``[T, N, ...]`` with
@@ -38,34 +38,22 @@ Randomness: the augmentation crops and the action noise come from one ``torch.Ge
 with ``seed`` (one per device). Evaluation (``model.eval()``) puts the augment in evaluation mode
 (center crop) and ``forward(..., stochastic_output=False)`` returns the Gaussian mean.
 
-Export: :class:`DeterministicPolicy` (``(depth, state, hidden) -> (mean action, hidden)``), traced
-by :func:`export_policy`; rsl-rl's own RNN export would drop the encoder.
+Export: :mod:`policies.models.export`.
 """
 from __future__ import annotations
 
 import contextlib
-import copy
-from pathlib import Path
 from typing import Iterator, Protocol, Sequence
 
 import torch
 from tensordict import TensorDict
 from torch import nn
 
-from policies.resnet import ResNetEncoder
+from policies.config import PRECISIONS
+from policies.models.encoders import ModelError, build_encoder
 from rsl_rl.modules import RNN, HiddenState
 from rsl_rl.modules.distribution import GaussianDistribution
 
-ENCODERS = ("resnet18", "nature_cnn")
-PRECISIONS = ("auto", "fp32", "bf16")
-"""Encoder arithmetic: ``fp32``; ``bf16`` (autocast, fp32 weights and everything after the
-encoder); ``auto`` = bf16 where the device computes it natively (CPUs with AVX-512 BF16 / AMX,
-CUDA GPUs that support it), fp32 elsewhere."""
-"""Valid ``encoder`` names."""
-
-
-class ModelError(ValueError):
-    """The observations or arguments do not fit the model; the message says what was expected."""
 
 
 class ImageAugment(Protocol):
@@ -83,46 +71,6 @@ class ImageAugment(Protocol):
     def eval(self) -> object: ...
 
     def output_shape(self, input_shape: Sequence[int]) -> tuple[int, ...]: ...
-
-
-class NatureCNN(nn.Module):
-    """Three convolutions (width, 2 width, 2 width), kernels 8/4/3, strides 4/2/1, ReLU, flattened.
-
-    Parameters
-    ----------
-    input_shape : (C, H, W) of the frames it will see; H and W at least 36 pixels.
-    width : channels of the first convolution, default 32 (Mnih et al. 2015).
-    """
-
-    def __init__(self, input_shape: tuple[int, int, int], width: int = 32) -> None:
-        super().__init__()
-        channels, height, width_px = (int(n) for n in input_shape)
-        if min(height, width_px) < 36:
-            raise ModelError(f"nature_cnn encoder: frames must be at least 36x36 pixels, got {height}x{width_px}")
-        self.layers = nn.Sequential(
-            nn.Conv2d(channels, width, 8, stride=4), nn.ReLU(inplace=True),
-            nn.Conv2d(width, 2 * width, 4, stride=2), nn.ReLU(inplace=True),
-            nn.Conv2d(2 * width, 2 * width, 3, stride=1), nn.ReLU(inplace=True),
-            nn.Flatten(),
-        )  # fmt: skip
-        with torch.no_grad():
-            self.output_dim = int(self.layers(torch.zeros(1, channels, height, width_px)).shape[1])
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """[B, C, H, W] -> [B, output_dim]."""
-        return self.layers(x)
-
-
-def build_encoder(name: str, input_shape: tuple[int, int, int], width: int) -> nn.Module:
-    """The encoder called ``name`` (one of :data:`ENCODERS`) for frames of ``input_shape`` (C, H, W)."""
-    if name == "resnet18":
-        try:
-            return ResNetEncoder(input_shape, base_planes=width)
-        except ValueError as error:
-            raise ModelError(f"resnet18 encoder: {error}") from None
-    if name == "nature_cnn":
-        return NatureCNN(input_shape, width)
-    raise ModelError(f"unknown encoder {name!r}; valid encoders: {list(ENCODERS)}")
 
 
 class DepthLSTMModel(nn.Module):
@@ -216,7 +164,6 @@ class DepthLSTMModel(nn.Module):
         masks: torch.Tensor | None = None,
         hidden_state: HiddenState = None,
         stochastic_output: bool = False,
-        noise: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Actions for one step ``obs`` [B] (advances the LSTM state) or a padded batch [T, N].
 
@@ -225,9 +172,8 @@ class DepthLSTMModel(nn.Module):
         obs : collection: groups ``[B, ...]``; update: padded groups ``[T, N, ...]``.
         masks : None in collection; ``[T, N]`` bool valid-step mask of the padded batch.
         hidden_state : LSTM (h, c) at the start of each padded trajectory (update only).
-        stochastic_output : sample from the Gaussian (training) instead of returning its mean.
-        noise : standard-normal draws ``[B, output_dim]`` for the sample; None draws them from the
-            model's generator (a pipelined rollout draws a whole step's noise once and hands out rows).
+        stochastic_output : sample from the Gaussian (training; the noise comes from the model's
+            generator) instead of returning its mean.
 
         Returns
         -------
@@ -239,11 +185,9 @@ class DepthLSTMModel(nn.Module):
         if not stochastic_output:
             return mean
         self.distribution.update(mean)
-        if noise is None:
-            noise = self.draw_noise(mean.shape)
-        return mean + self.distribution.std * noise
+        return mean + self.distribution.std * self._draw_noise(mean.shape)
 
-    def draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
+    def _draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
         """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""
         weight = self.actor_head.weight
         return torch.randn(tuple(shape), generator=self._generator_on(weight.device), device=weight.device,
@@ -364,7 +308,9 @@ class DepthLSTMModel(nn.Module):
         """No observation normalization (depth is in [0, 1]; the paper normalizes nothing)."""
 
     def as_jit(self) -> nn.Module:
-        """The deterministic export module (:class:`DeterministicPolicy`)."""
+        """The deterministic export module (:class:`policies.models.export.DeterministicPolicy`)."""
+        from policies.models.export import DeterministicPolicy
+
         return DeterministicPolicy(self)
 
     def as_onnx(self, verbose: bool = False) -> nn.Module:
@@ -437,59 +383,3 @@ class SharedCritic(nn.Module):
 
     def update_normalization(self, obs: TensorDict) -> None:
         """No observation normalization."""
-
-
-class DeterministicPolicy(nn.Module):
-    """Export module: ``(depth, state, hidden) -> (mean action, new hidden)``, independent copies.
-
-    ``depth`` : [B, C, H, W] float in [0, 1], the environment's frame (the image augment's evaluation
-    transform, e.g. the center crop, is applied inside); ``state`` : [B, D] flat observations in the
-    model's group order; ``hidden`` : [2, num_layers, B, rnn_hidden_dim] stacked LSTM (h, c), zeros
-    at an episode start (:meth:`initial_hidden`). Returns actions [B, output_dim] in the policy's
-    units (the environment clips to [-1, 1]) and the next hidden state.
-    """
-
-    def __init__(self, model: DepthLSTMModel) -> None:
-        super().__init__()
-        self.image_augment = copy.deepcopy(model.image_augment)
-        if self.image_augment is not None:
-            self.image_augment.eval()
-        self.encoder = copy.deepcopy(model.encoder)
-        self.visual_fc = copy.deepcopy(model.visual_fc)
-        self.state_fc = copy.deepcopy(model.state_fc)
-        self.lstm = copy.deepcopy(model.rnn.rnn)
-        self.actor_head = copy.deepcopy(model.actor_head)
-        self.depth_shape = model.depth_shape
-        self.state_dim = model.state_dim
-        self.eval()
-
-    def forward(
-        self, depth: torch.Tensor, state: torch.Tensor, hidden: torch.Tensor
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """One deterministic step; see the class docstring for shapes."""
-        if self.image_augment is not None:
-            depth = self.image_augment(depth)
-        features = torch.cat([self.visual_fc(self.encoder(depth)), self.state_fc(state)], dim=-1)
-        out, (h, c) = self.lstm(features.unsqueeze(0), (hidden[0], hidden[1]))
-        return self.actor_head(out.squeeze(0)), torch.stack([h, c])
-
-    def initial_hidden(self, batch_size: int) -> torch.Tensor:
-        """Zero LSTM state [2, num_layers, batch_size, rnn_hidden_dim] on the module's device."""
-        weight = self.actor_head.weight
-        return weight.new_zeros(2, self.lstm.num_layers, batch_size, self.lstm.hidden_size)
-
-
-def export_policy(model: DepthLSTMModel, path: str | Path) -> torch.jit.ScriptModule:
-    """Trace :class:`DeterministicPolicy` of ``model`` on CPU and save it to ``path`` (TorchScript).
-
-    Load with ``torch.jit.load(path)``; call ``policy(depth, state, hidden)`` as
-    :class:`DeterministicPolicy`. Tracing records the augment's evaluation transform.
-    """
-    policy = DeterministicPolicy(model).cpu()
-    example = (torch.rand(1, *policy.depth_shape), torch.zeros(1, policy.state_dim), policy.initial_hidden(1))
-    with torch.no_grad():
-        traced = torch.jit.trace(policy, example)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    traced.save(str(path))
-    return traced

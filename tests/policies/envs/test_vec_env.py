@@ -13,7 +13,8 @@ import torch
 from tensordict import TensorDict
 
 from policies.envs.vec_env import EnvWorkerError, VecNavEnv, VecNavEnvError
-from policies.envs.workers import env_slices, episode_seed
+from policies.envs.workers import env_slices
+from scenekit.seeding import training_episode_seed as episode_seed
 
 SIZE = 8
 
@@ -359,7 +360,8 @@ def test_dropping_the_last_reference_shuts_the_workers_down():
 # ----- rsl-rl -----
 @pytest.mark.filterwarnings("ignore::torch.jit.TracerWarning", "ignore:`torch.jit:DeprecationWarning")
 def test_ppo_training_runs_on_worker_envs_and_logs_the_episode_metrics(tmp_path):
-    from policies.training import TrainConfig, train
+    from policies.config import TrainConfig
+    from policies.train import train
 
     cfg = TrainConfig.from_dict({
         "total_steps": 4 * 8, "num_envs": 4, "out_dir": str(tmp_path / "run"), "log_interval": 0,

@@ -1,4 +1,9 @@
-"""Half-width ResNet-18 with GroupNorm: the DD-PPO depth encoder (Wijmans et al. 2019), in plain torch.
+"""Depth encoders: the half-width ResNet-18 with GroupNorm (DD-PPO, the paper's) and the nature CNN.
+
+:func:`build_encoder` makes one by name (:data:`policies.config.ENCODERS`); each maps frames
+``[B, C, H, W]`` to ``[B, output_dim]`` features.
+
+ResNet-18: the DD-PPO depth encoder (Wijmans et al. 2019), in plain torch.
 
 The paper's visual encoder is a ResNet-18; it trains with DD-PPO's hyperparameters, whose encoder is
 the half-width (32 base planes instead of 64) ResNet with GroupNorm in place of BatchNorm (batch
@@ -16,6 +21,12 @@ from __future__ import annotations
 
 import torch
 from torch import nn
+
+from policies.config import ENCODERS
+
+
+class ModelError(ValueError):
+    """The observations or arguments do not fit the model; the message says what was expected."""
 
 
 class BasicBlock(nn.Module):
@@ -110,3 +121,43 @@ class ResNetEncoder(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """[B, C, H, W] float frames -> [B, output_dim] features."""
         return self.compression(self.backbone(x))
+
+
+class NatureCNN(nn.Module):
+    """Three convolutions (width, 2 width, 2 width), kernels 8/4/3, strides 4/2/1, ReLU, flattened.
+
+    Parameters
+    ----------
+    input_shape : (C, H, W) of the frames it will see; H and W at least 36 pixels.
+    width : channels of the first convolution, default 32 (Mnih et al. 2015).
+    """
+
+    def __init__(self, input_shape: tuple[int, int, int], width: int = 32) -> None:
+        super().__init__()
+        channels, height, width_px = (int(n) for n in input_shape)
+        if min(height, width_px) < 36:
+            raise ModelError(f"nature_cnn encoder: frames must be at least 36x36 pixels, got {height}x{width_px}")
+        self.layers = nn.Sequential(
+            nn.Conv2d(channels, width, 8, stride=4), nn.ReLU(inplace=True),
+            nn.Conv2d(width, 2 * width, 4, stride=2), nn.ReLU(inplace=True),
+            nn.Conv2d(2 * width, 2 * width, 3, stride=1), nn.ReLU(inplace=True),
+            nn.Flatten(),
+        )  # fmt: skip
+        with torch.no_grad():
+            self.output_dim = int(self.layers(torch.zeros(1, channels, height, width_px)).shape[1])
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """[B, C, H, W] -> [B, output_dim]."""
+        return self.layers(x)
+
+
+def build_encoder(name: str, input_shape: tuple[int, int, int], width: int) -> nn.Module:
+    """The encoder called ``name`` (one of :data:`ENCODERS`) for frames of ``input_shape`` (C, H, W)."""
+    if name == "resnet18":
+        try:
+            return ResNetEncoder(input_shape, base_planes=width)
+        except ValueError as error:
+            raise ModelError(f"resnet18 encoder: {error}") from None
+    if name == "nature_cnn":
+        return NatureCNN(input_shape, width)
+    raise ModelError(f"unknown encoder {name!r}; valid encoders: {list(ENCODERS)}")

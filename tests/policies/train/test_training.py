@@ -1,4 +1,4 @@
-"""policies.training: settings, rsl-rl wiring, the update loop, checkpoints, finite checks, gloo."""
+"""policies.train: settings, rsl-rl wiring, the update loop, checkpoints, finite checks, gloo."""
 import math
 import os
 import socket
@@ -9,21 +9,11 @@ import torch
 import yaml
 
 from augment import Crop
-from policies.fake_env import FakeNavVecEnv
-from policies.training import (
-    ConfigError,
-    IterationStats,
-    NavRunner,
-    ModelConfig,
-    PPOConfig,
-    ProgressBar,
-    TrainConfig,
-    TrainingError,
-    build_runner,
-    checkpoint_path,
-    latest_checkpoint,
-    train,
-)
+from policies.envs.fake import FakeNavVecEnv
+from policies.config import ModelConfig, PPOConfig, TrainConfig
+from policies.errors import ConfigError
+from policies.train import (IterationStats, NavRunner, ProgressBar, TrainingError, build_runner, checkpoint_path,
+                            latest_checkpoint, train)
 from rsl_rl.utils import resolve_callable
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}

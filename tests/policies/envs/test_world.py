@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from policies.envs.world import (CollisionProxy, World, WorldError, WorldSettings, build_collision_proxy,
+from policies.envs.world import (CollisionProxy, CollisionProxyError, World, WorldError, WorldSettings, build_collision_proxy,
                                  island_floor, merge_rectangles, obstacle_cells)
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
@@ -107,7 +107,7 @@ def test_obstacle_stage_marks_geometry_in_the_agent_band_only(furnished):
 
 def test_a_bad_island_is_refused(furnished):
     scene, navmesh, _, _ = furnished
-    with pytest.raises(WorldError, match="island must be an int in 0..0"):
+    with pytest.raises(CollisionProxyError, match="island must be an int in 0..0"):
         build_collision_proxy(scene, navmesh, 3)
 
 

@@ -1,4 +1,4 @@
-"""From command-line words to environments: scenes of a split, navmesh caches, episodes, env configs.
+"""Scenes for environments: the scenes of a split, their navmesh caches, evaluation episodes, env configs.
 
 Stages, in the order ``policies train`` / ``policies eval`` call them:
 
@@ -8,7 +8,7 @@ Stages, in the order ``policies train`` / ``policies eval`` call them:
    (or reuses) every navmesh in the set's cache folder, once, in this process, under a file lock
    (so torchrun's processes and env workers never build the same navmesh concurrently);
 3. :func:`nav_env_config` - the :class:`policies.envs.nav_env.NavEnvConfig` of the set (the
-   VecNavEnv's ``make_env`` is :class:`policies.env_factory.ShardedEnvFactory`);
+   VecNavEnv's ``make_env`` is :class:`policies.envs.factory.ShardedEnvFactory`);
 4. :func:`evaluation_episodes` - the fixed episodes of an evaluation (Habitat json.gz), generated
    once per (scenes, split, seed, count) with Habitat's rules and cached.
 
@@ -21,13 +21,13 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
-import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from policies.train_config import ConfigError
+from policies.errors import ConfigError
+from scenekit.seeding import scene_sequence
 
 SPLIT_FOLDERS = ("train", "val", "val1", "val2", "test")
 
@@ -179,22 +179,18 @@ def nav_env_config(
                         episode_order="random" if episodes is None else "sequential")  # fmt: skip
 
 
-def with_pedestrians(config, count: int):
-    """``config`` with ``count`` pedestrians per episode."""
-    return replace(config, pedestrians=int(count))
-
 
 def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | Path, progress: bool = True) -> Path:
     """The file of ``count`` fixed evaluation episodes over ``scenes``, generated on first use.
 
     Scene ``k`` (sorted ids) gets ``count // n`` episodes, the first ``count % n`` scenes one more;
-    each scene's episodes come from ``scenekit.episodes.scene_seed(seed, scene_id)`` under Habitat's
+    each scene's episodes come from ``scenekit.seeding.scene_sequence(seed, scene_id)`` under Habitat's
     rules, so the file is the same bit for bit for the same (scenes, split, seed, count), whichever
     checkpoint or baseline is evaluated. Cached as
     ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz`` (scenes must be prepared).
     """
     from scenekit.batch import ensure_navmesh
-    from scenekit.episodes import EpisodeError, generate_episodes, save_episodes, scene_seed
+    from scenekit.episodes import EpisodeError, generate_episodes, save_episodes
     from scenekit.navmesh import NavMeshSettings
 
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
@@ -213,23 +209,10 @@ def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | P
             if not wanted:
                 continue
             _, navmesh = ensure_navmesh(mesh, NavMeshSettings(), scenes.navmesh_dir)
-            rng = np.random.default_rng(scene_seed(seed, scene_id))
+            rng = np.random.default_rng(scene_sequence(seed, scene_id))
             try:
                 episodes += generate_episodes(navmesh, Path(mesh).name, wanted, rng, first_id=len(episodes))
             except EpisodeError as error:
                 raise ConfigError(f"evaluation episodes: {error}") from None
         save_episodes(episodes, path)
     return path
-
-
-def episode_seed(seed: int, index: int) -> int:
-    """The reset seed of evaluation episode ``index`` (its pedestrians are drawn from it), 63 bits."""
-    state = np.random.SeedSequence([int(seed), int(index)]).generate_state(2, np.uint32)
-    return int((int(state[0]) << 31) ^ int(state[1])) & (2**63 - 1)
-
-
-def split_evenly(count: int, parts: int) -> list[range]:
-    """``range(count)`` cut into ``parts`` contiguous ranges of near-equal length (empty ones dropped)."""
-    parts = max(1, min(parts, count))
-    size = math.ceil(count / parts)
-    return [range(start, min(start + size, count)) for start in range(0, count, size)]

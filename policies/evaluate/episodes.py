@@ -1,10 +1,9 @@
-"""Deterministic evaluation of a policy on fixed episodes, the baselines, and checkpoint selection.
+"""Running a policy deterministically on fixed episodes: policies, episodes, worker processes.
 
 The paper's protocol ("Evaluation Details"): the agent acts with the mean of its Gaussian (no
 sampling), on fixed episodes (the same for every checkpoint and baseline: Habitat json.gz from
-:func:`policies.run_setup.evaluation_episodes`), without pedestrians for PointNav and with three
-for SocialNav (``pedestrians`` overrides); checkpoints are chosen on val1 (:func:`select_checkpoint`)
-and reported on val2.
+:func:`policies.envs.scenes.evaluation_episodes`), without pedestrians for PointNav and with three
+for SocialNav (``pedestrians`` overrides).
 
 Policies (:class:`PolicySpec`, picklable, built in each worker):
 
@@ -14,13 +13,9 @@ Policies (:class:`PolicySpec`, picklable, built in each worker):
 - ``forward``: always full speed ahead (it never calls stop, so it never succeeds: a floor for SPL
   and collisions).
 
-Episode ``k`` of the file is run with ``reset(seed=episode_seed(seed, k), options={"episode_index":
-k})`` (the seed draws its pedestrians), so results do not depend on how episodes are spread over
-the ``workers`` processes.
-
-Output folder of :func:`evaluate`: ``metrics.json`` (:func:`summarize` plus the settings),
-``episodes.jsonl`` (one record per episode: index, ids, termination, metrics), ``metrics.md``,
-``trajectories/episode_XXXX.png`` (a few episodes, :func:`policies.episode_plot.plot_episode`).
+Episode ``k`` of the file is run with ``reset(seed=evaluation_episode_seed(seed, k),
+options={"episode_index": k})`` (the seed draws its pedestrians), so results do not depend on how
+episodes are spread over the ``workers`` processes.
 """
 from __future__ import annotations
 
@@ -36,9 +31,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from policies.report import write_metrics_markdown
-from policies.run_setup import episode_seed, split_evenly
-from policies.train_config import ConfigError
+from policies.errors import ConfigError
+from scenekit.seeding import evaluation_episode_seed
 
 BASELINES = ("random", "forward")
 
@@ -73,8 +67,8 @@ class _CheckpointPolicy:
         from tensordict import TensorDict
 
         from augment import parse_stack
+        from policies.config import OBS_GROUPS, ModelConfig
         from policies.models import DeterministicPolicy, DepthLSTMModel
-        from policies.train_config import OBS_GROUPS, ModelConfig
 
         torch.set_num_threads(1)
         saved = torch.load(spec.checkpoint, map_location="cpu", weights_only=True)
@@ -137,7 +131,7 @@ def run_episodes(spec: PolicySpec, env_config, indices: Sequence[int], seed: int
     records = []
     try:
         for index in indices:
-            reset_seed = episode_seed(seed, index)
+            reset_seed = evaluation_episode_seed(seed, index)
             obs, info = env.reset(seed=reset_seed, options={"episode_index": int(index)})
             policy.begin(reset_seed)
             track, people = [info["position"][:2].tolist()], []
@@ -195,128 +189,8 @@ def run_all(spec: PolicySpec, env_config, count: int, seed: int, workers: int, k
             pool.shutdown()
 
 
-TRAJECTORY_KEYS = ("agent_xy", "goal_xy", "pedestrian_xy")
-NON_METRICS = ("index", "episode_id", "scene_id", "termination", "seed", *TRAJECTORY_KEYS)
-
-
-def summarize(records: Sequence[Mapping]) -> dict:
-    """``{"episodes": n, "metrics": {name: {"mean", "std"}}, "terminations": {why: count}}``.
-
-    Every numeric per-episode metric is summarized over the episodes that report it (population
-    std); pedestrian metrics (PSC, ...) exist only with pedestrians, InteractiveNav's when the task
-    reports them.
-    """
-    names = sorted({key for record in records for key in record if key not in NON_METRICS})
-    metrics = {}
-    for name in names:
-        values = np.array([float(r[name]) for r in records if name in r and r[name] is not None], dtype=np.float64)
-        finite = values[np.isfinite(values)]
-        if finite.size:
-            metrics[name] = {"mean": float(finite.mean()), "std": float(finite.std())}
-    terminations: dict[str, int] = {}
-    for record in records:
-        terminations[str(record.get("termination"))] = terminations.get(str(record.get("termination")), 0) + 1
-    return {"episodes": len(records), "metrics": metrics, "terminations": dict(sorted(terminations.items()))}
-
-
-def evaluate(
-    spec: PolicySpec,
-    env_config,
-    out_dir: str | Path,
-    seed: int = 0,
-    workers: int = 1,
-    plots: int = 4,
-    label: str = "policy",
-    details: Mapping | None = None,
-    navmeshes: Mapping | None = None,
-    pool: ProcessPoolExecutor | None = None,
-) -> dict:
-    """Evaluate ``spec`` on every episode of ``env_config.episodes``; write the output folder.
-
-    Parameters
-    ----------
-    spec : what acts.
-    env_config : NavEnvConfig with an episodes file, ``episode_order="sequential"``.
-    out_dir : output folder (module docstring).
-    seed : base of the per-episode reset seeds (pedestrians, random baseline).
-    workers : evaluation processes (0: this process).
-    plots : episodes drawn (spread over the file), >= 0.
-    label : the policy's name in tables.
-    details : extra settings written into metrics.json / metrics.md.
-    navmeshes : scene id -> NavMesh for the plots (loaded from the env config's cache when missing).
-    pool : an :func:`evaluation_pool` of ``workers`` processes to reuse (e.g. over checkpoints).
-
-    Returns
-    -------
-    The ``metrics.json`` content.
-    """
-    from scenekit.episodes import load_episodes
-
-    if env_config.episodes is None:
-        raise ConfigError("evaluate: the env config needs an episodes file (fixed episodes)")
-    count = len(load_episodes(env_config.episodes))
-    keep = sorted({int(round(k)) for k in np.linspace(0, count - 1, min(plots, count))}) if plots > 0 else []
-    start = time.perf_counter()
-    records = run_all(spec, env_config, count, seed, workers, keep, pool)
-    seconds = time.perf_counter() - start
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    summary = {"label": label, **summarize(records), **dict(details or {}), "policy": spec.kind,
-               "checkpoint": spec.checkpoint, "task": env_config.task, "pedestrians": pedestrians_of(env_config),
-               "seed": seed, "episodes_file": env_config.episodes, "episodes_sha256": file_sha256(env_config.episodes),
-               "wall_seconds": round(seconds, 2)}  # fmt: skip
-    (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
-    with open(out / "episodes.jsonl", "w") as handle:
-        for record in records:
-            handle.write(json.dumps({k: v for k, v in record.items() if k not in TRAJECTORY_KEYS}) + "\n")
-    shown = {key: summary[key] for key in ("policy", "checkpoint", "task", "pedestrians", "seed", "episodes_file")}
-    write_metrics_markdown(out / "metrics.md", f"Evaluation: {label}", summary, {**dict(details or {}), **shown})
-    _plot(records, env_config, out / "trajectories", navmeshes or {})
-    return summary
-
-
-def pedestrians_of(env_config) -> int:
-    """Pedestrians per episode of an env config (the task's default when unset)."""
-    from policies.envs.tasks import TASKS
-
-    return TASKS[env_config.task].default_pedestrians if env_config.pedestrians is None else env_config.pedestrians
-
-
-def _plot(records: Sequence[Mapping], env_config, folder: Path, navmeshes: Mapping) -> list[Path]:
-    from policies.episode_plot import plot_episode
-    from scenekit.batch import ensure_navmesh, scene_name
-
-    paths = {scene_name(p): p for p in env_config.scenes}
-    written = []
-    for record in records:
-        if "agent_xy" not in record:
-            continue
-        scene = record["scene_id"]
-        if scene not in navmeshes:
-            navmeshes = {**navmeshes, scene: ensure_navmesh(paths[scene], env_config.navmesh, env_config.navmesh_dir)[1]}
-        title = (f"{scene} episode {record['episode_id']}: {record['termination']}, "
-                 f"SPL {record.get('spl', math.nan):.2f}")  # fmt: skip
-        written.append(plot_episode(navmeshes[scene], np.array(record["agent_xy"]), record.get("pedestrian_xy"),
-                                    np.array(record["goal_xy"]), folder / f"episode_{record['index']:04d}.png",
-                                    title=title))  # fmt: skip
-    return written
-
-
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes (identifies the episodes an evaluation used)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
-
-
-def select_checkpoint(results: Mapping[str, Mapping]) -> str:
-    """The checkpoint with the best success, ties broken by SPL, then by the later checkpoint.
-
-    ``results``: checkpoint name (``model_XXXX``) -> metrics.json content.
-    """
-    if not results:
-        raise ConfigError("select: no evaluated checkpoints")
-
-    def key(name: str) -> tuple:
-        metrics = results[name]["metrics"]
-        return (metrics.get("success", {}).get("mean", 0.0), metrics.get("spl", {}).get("mean", 0.0), name)
-
-    return max(results, key=key)
+def split_evenly(count: int, parts: int) -> list[range]:
+    """``range(count)`` cut into ``parts`` contiguous ranges of near-equal length (empty ones dropped)."""
+    parts = max(1, min(parts, count))
+    size = math.ceil(count / parts)
+    return [range(start, min(start + size, count)) for start in range(0, count, size)]

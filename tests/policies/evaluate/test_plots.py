@@ -4,7 +4,7 @@ import pytest
 import trimesh
 from PIL import Image
 
-from policies.episode_plot import EpisodePlotError, plot_episode, save_depth_gif
+from policies.evaluate.plots import EpisodePlotError, plot_episode, save_depth_gif
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
 

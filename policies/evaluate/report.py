@@ -3,12 +3,12 @@
 Inputs are plain files, so a report can be written long after the run:
 
 - ``RUN/progress.csv`` (:data:`PROGRESS_COLUMNS`, one row per PPO update, written by
-  :class:`policies.run_setup.ProgressLog`); when it is missing, the TensorBoard scalars in
+  :class:`policies.train.callbacks.ProgressLog`); when it is missing, the TensorBoard scalars in
   ``RUN/tensorboard`` (rsl-rl's ``Episode/success``, ``Train/mean_reward``) are read instead;
-- ``metrics.json`` of evaluations (:func:`policies.evaluate.summarize`): per metric ``{"mean", "std"}``.
+- ``metrics.json`` of evaluations (:func:`policies.evaluate.run.summarize`): per metric ``{"mean", "std"}``.
 
 Figures are written with matplotlib's Agg backend (no display needed); trajectory maps come from
-:mod:`policies.episode_plot`.
+:mod:`policies.evaluate.plots`.
 """
 from __future__ import annotations
 
@@ -19,15 +19,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-PROGRESS_COLUMNS = (
-    "iteration", "env_steps", "wall_seconds", "steps_per_second", "collect_seconds", "update_seconds",
-    "mean_return", "success", "spl", "collisions", "episode_steps", "pedestrians",
-    "loss_value", "loss_surrogate", "loss_entropy",
-)  # fmt: skip
-"""Columns of ``progress.csv``: update count, environment steps (all processes), seconds since the
-run (or its last resume) started, steps/s of the update, rollout and update seconds, mean return and
-mean ``success`` / ``spl`` / ``collisions`` / ``steps`` of the episodes that ended in the rollout
-(empty when none ended), training pedestrians per episode, rsl-rl's mean losses."""
+from policies.train.callbacks import PROGRESS_COLUMNS
+
 
 #: Metrics shown in tables, in this order, with their column titles (others follow, by name).
 TABLE_METRICS = {

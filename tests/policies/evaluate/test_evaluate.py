@@ -10,14 +10,14 @@ import yaml
 
 from augment import parse_stack
 from policies.evaluate import PolicySpec, evaluate, select_checkpoint, summarize
-from policies.fake_env import FakeNavVecEnv
-from policies.report import (PROGRESS_COLUMNS, metrics_table, plot_learning_curve, read_progress,
+from policies.envs.fake import FakeNavVecEnv
+from policies.evaluate.report import (PROGRESS_COLUMNS, metrics_table, plot_learning_curve, read_progress,
                              write_comparison_report)
-from policies.run_config import RunConfig, preset_defaults, merge
-from policies.run_setup import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes
-from policies.train_run import (PedestrianCurriculum, PhaseThreads, ProgressLog, TimeLimit, TimeLimitReached,
-                                run_training)
-from policies.training import ConfigError, IterationStats, latest_checkpoint
+from policies.config import RunConfig, preset_defaults, merge
+from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes
+from policies.errors import ConfigError
+from policies.train import (IterationStats, PedestrianCurriculum, PhaseThreads, ProgressLog, TimeLimit,
+                            TimeLimitReached, latest_checkpoint, run_training)
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 

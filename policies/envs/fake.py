@@ -30,10 +30,11 @@ import torch
 from tensordict import TensorDict
 
 from rsl_rl.env import VecEnv
+from scenekit.robot import LOCOBOT
 
 STEP_SECONDS = 0.1
-MAX_LINEAR_SPEED = 0.5  # m/s
-MAX_ANGULAR_SPEED = math.pi / 2  # rad/s
+MAX_LINEAR_SPEED = LOCOBOT.max_linear_speed  # m/s
+MAX_ANGULAR_SPEED = LOCOBOT.max_angular_speed  # rad/s
 SUCCESS_RADIUS = 0.2  # m
 
 

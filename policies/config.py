@@ -1,0 +1,461 @@
+"""All settings of a ``policies`` run, as plain dataclasses with the paper's defaults; no torch import.
+
+- :class:`PPOConfig` - PPO hyperparameters (DD-PPO's, the paper's);
+- :class:`ModelConfig` - network sizes from a preset, action std, precision;
+- :class:`TrainConfig` - steps, environments, seed, output folder, checkpoints, device; holds the two above;
+- :class:`RunConfig` - what to train on (task, scenes, split, augmentation, depth size, workers) and
+  a TrainConfig: the whole ``policies train`` run, written to ``OUT/config.yaml``::
+
+      task: pointnav            # policies.envs.tasks.TASKS
+      scenes: procgen-mini      # a dataset card (name or .yaml) or a folder of meshes
+      split: train
+      num_train_scenes: null    # the first K scenes of the split (the paper's 1..72 sweep)
+      augment: dyn:6+crop       # augment.parse_stack spec, canonical form
+      preset: cpu               # a key of PRESETS
+      depth_size: 64            # depth frames are depth_size x depth_size pixels
+      workers: 2                # environment worker processes (0: in the learner process)
+      learner_threads: null     # torch threads of the learner; null: per phase (policies.train.loop.PhaseThreads)
+      data_dir: runs/data       # generated scenes and navmesh caches
+      train: {...}              # TrainConfig.to_dict()
+      resolved: {...}           # written for the record (scene files, pedestrians, versions); not read
+
+  and read back by ``policies train --config FILE`` and ``--resume`` (``resolved`` is ignored).
+
+:data:`PRESETS` is the one preset table: each preset's model sizes and the run fields it decides
+(``depth_size``, ``workers``, ``train.num_envs``, ``train.checkpoint_every``, ``train.total_steps``,
+``train.log_interval``); :func:`preset_defaults` gives the latter as a nested dict.
+
+Unknown keys and wrong types raise :class:`policies.errors.ConfigError` naming the key and the valid
+choices. ``TrainConfig.to_rsl_rl_dict()`` derives the rsl-rl runner dict (:mod:`policies.train`).
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+import re
+import types
+import typing
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from pathlib import Path
+from typing import Mapping
+
+import yaml
+
+from policies.envs.tasks import TASKS
+from policies.errors import ConfigError
+from scenekit.seeding import derive_seed
+from scenekit.settings import check_int, checked_keys
+
+ENCODERS = ("resnet18", "nature_cnn")
+"""Valid ``ModelConfig.encoder`` names (built by :func:`policies.models.build_encoder`)."""
+
+PRECISIONS = ("auto", "fp32", "bf16")
+"""Encoder arithmetic: ``fp32``; ``bf16`` (autocast, fp32 weights and everything after the
+encoder); ``auto`` = bf16 where the device computes it natively (CPUs with AVX-512 BF16 / AMX,
+CUDA GPUs that support it), fp32 elsewhere."""
+
+OBS_GROUPS = ("depth", "state")
+"""Observation groups the policy reads (actor and critic alike), in this order."""
+
+PRESETS = {
+    "paper": {
+        "model": {"encoder": "resnet18", "encoder_width": 32, "visual_features": 512,
+                  "rnn_hidden_dim": 512, "rnn_num_layers": 2},
+        "run": {"depth_size": 128, "workers": None},
+        "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
+    },
+    "cpu": {
+        "model": {"encoder": "nature_cnn", "encoder_width": 32, "visual_features": 256,
+                  "rnn_hidden_dim": 256, "rnn_num_layers": 1},
+        "run": {"depth_size": 64, "workers": 2},
+        "train": {"num_envs": 16, "checkpoint_every": 10, "total_steps": 5_000_000, "log_interval": 0},
+    },
+}  # fmt: skip
+"""The presets: ``model`` the :class:`ModelConfig` sizes, ``run`` / ``train`` the :class:`RunConfig`
+and :class:`TrainConfig` fields the preset decides unless given (``workers`` None: one per CPU core,
+at most ``num_envs``). "paper": the paper's network (ResNet-18 GroupNorm + 2-layer LSTM 512) and
+DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CPU cores."""
+
+
+@dataclass
+class PPOConfig:
+    """PPO hyperparameters (DD-PPO, Wijmans et al. 2019, used unchanged by the paper).
+
+    Field names are rsl-rl's ``PPO`` arguments.
+
+    Attributes
+    ----------
+    clip_param : ratio clip epsilon, (0, 1), default 0.2.
+    num_learning_epochs : passes over each rollout, >= 1, default 2.
+    num_mini_batches : minibatches per epoch (split by environment), >= 1, default 2.
+    value_loss_coef : value loss weight, >= 0, default 0.5.
+    entropy_coef : entropy bonus weight, >= 0, default 0.01.
+    learning_rate : Adam step size, > 0, default 2.5e-4.
+    max_grad_norm : gradient clipping (whole network), > 0, default 0.2.
+    num_steps_per_env : rollout length in steps per environment, >= 1, default 128.
+    gamma : discount per step (0.1 s), [0, 1], default 0.99.
+    lam : GAE lambda, [0, 1], default 0.95.
+    use_clipped_value_loss : clip the value update like the policy ratio, default True (DD-PPO).
+    schedule : "fixed" (DD-PPO) or "adaptive" (rsl-rl: scale the learning rate to ``desired_kl``).
+    desired_kl : target KL for the adaptive schedule, > 0, default 0.01.
+    """
+
+    clip_param: float = 0.2
+    num_learning_epochs: int = 2
+    num_mini_batches: int = 2
+    value_loss_coef: float = 0.5
+    entropy_coef: float = 0.01
+    learning_rate: float = 2.5e-4
+    max_grad_norm: float = 0.2
+    num_steps_per_env: int = 128
+    gamma: float = 0.99
+    lam: float = 0.95
+    use_clipped_value_loss: bool = True
+    schedule: str = "fixed"
+    desired_kl: float = 0.01
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        _expect(self, "clip_param", 0 < self.clip_param < 1, "a number in (0, 1)")
+        for name in ("num_learning_epochs", "num_mini_batches", "num_steps_per_env"):
+            _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
+        for name in ("value_loss_coef", "entropy_coef"):
+            _expect(self, name, getattr(self, name) >= 0, "a number >= 0")
+        for name in ("learning_rate", "max_grad_norm", "desired_kl"):
+            _expect(self, name, getattr(self, name) > 0, "a number > 0")
+        for name in ("gamma", "lam"):
+            _expect(self, name, 0 <= getattr(self, name) <= 1, "a number in [0, 1]")
+        _expect(self, "schedule", self.schedule in ("fixed", "adaptive"), "one of ['fixed', 'adaptive']")
+
+
+@dataclass
+class ModelConfig:
+    """Network sizes; fields left None take the ``preset``'s value (see :data:`PRESETS`).
+
+    Attributes
+    ----------
+    preset : "paper" (ResNet-18 half width + 2-layer LSTM 512, for GPUs) or "cpu" (3-layer CNN
+        32-64-64 + 1-layer LSTM 256, for 64x64 depth on a few CPU cores). Default "paper".
+    encoder : one of :data:`ENCODERS`.
+    encoder_width : first-stage channels, even, >= 2 (ResNet base planes 32 = half width).
+    visual_features : visual embedding size, >= 1.
+    state_features : embedding size of the state vector, >= 1, default 64.
+    rnn_hidden_dim : LSTM units, >= 1.
+    rnn_num_layers : LSTM layers, >= 1.
+    init_std : initial action standard deviation (actions in [-1, 1]), > 0, default 1.0.
+    precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
+        "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
+        (``bench/train_throughput.py`` measures the gain on a machine).
+    """
+
+    preset: str = "paper"
+    encoder: str | None = None
+    encoder_width: int | None = None
+    visual_features: int | None = None
+    state_features: int = 64
+    rnn_hidden_dim: int | None = None
+    rnn_num_layers: int | None = None
+    init_std: float = 1.0
+    precision: str = "fp32"
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        _expect(self, "preset", self.preset in PRESETS, f"one of {sorted(PRESETS)}")
+        _expect(self, "precision", self.precision in PRECISIONS, f"one of {list(PRECISIONS)}")
+        for name, value in PRESETS[self.preset]["model"].items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
+        _expect(self, "encoder", self.encoder in ENCODERS, f"one of {list(ENCODERS)}")
+        _expect(self, "encoder_width", self.encoder_width >= 2 and self.encoder_width % 2 == 0, "an even int >= 2")
+        for name in ("visual_features", "state_features", "rnn_hidden_dim", "rnn_num_layers"):
+            _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
+        _expect(self, "init_std", self.init_std > 0, "a number > 0")
+
+    def model_kwargs(self) -> dict:
+        """Constructor arguments of :class:`policies.models.DepthLSTMModel` (all but ``preset``)."""
+        kwargs = asdict(self)
+        del kwargs["preset"]
+        return kwargs
+
+
+@dataclass
+class TrainConfig:
+    """One training run.
+
+    Attributes
+    ----------
+    total_steps : environment steps to train for, all environments and processes together, >= 1;
+        default 500M (paper). Rounded up to whole updates.
+    num_envs : environments per process, >= 1 and a multiple of ``ppo.num_mini_batches``;
+        default 8 (paper: 8 workers per GPU).
+    seed : base seed (weights, augmentation, action noise; environments derive their own), >= 0.
+    out_dir : output folder (config.yaml, tensorboard/, checkpoints/), default "runs/train".
+    checkpoint_every : updates between checkpoints, >= 1, default 50 (the last update always saves).
+    device : "cpu", "cuda" or "cuda:N"; under torchrun "cuda" means the process's local GPU.
+    log_interval : updates between rsl-rl's console summaries, >= 0 (0: none; TensorBoard is
+        written every update), default 10.
+    ppo, model : :class:`PPOConfig`, :class:`ModelConfig`.
+    """
+
+    total_steps: int = 500_000_000
+    num_envs: int = 8
+    seed: int = 0
+    out_dir: str = "runs/train"
+    checkpoint_every: int = 50
+    device: str = "cpu"
+    log_interval: int = 10
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+
+    def __post_init__(self) -> None:
+        _check_types(self)
+        for name in ("total_steps", "num_envs", "checkpoint_every"):
+            _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
+        for name in ("seed", "log_interval"):
+            _expect(self, name, getattr(self, name) >= 0, "an int >= 0")
+        _expect(self, "device", re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None, "'cpu', 'cuda' or 'cuda:N'")
+        _expect(self, "num_envs", self.num_envs % self.ppo.num_mini_batches == 0,
+                f"a multiple of ppo.num_mini_batches ({self.ppo.num_mini_batches}): rsl-rl splits "
+                "minibatches by environment and would drop the remainder")  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> TrainConfig:
+        """Build from a (nested) mapping; unknown keys raise :class:`ConfigError`."""
+        return _from_dict(cls, data, "TrainConfig")
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> TrainConfig:
+        """Load from a YAML file holding a (nested) mapping of fields."""
+        try:
+            data = yaml.safe_load(Path(path).read_text())
+        except (OSError, yaml.YAMLError) as error:
+            raise ConfigError(f"{path}: cannot read a training config: {error}") from None
+        try:
+            return cls.from_dict({} if data is None else data)
+        except ConfigError as error:
+            raise ConfigError(f"{path}: {error}") from None
+
+    def to_dict(self) -> dict:
+        """Plain nested dict of every field (sizes resolved from the preset)."""
+        return asdict(self)
+
+    def to_yaml(self, path: str | Path) -> None:
+        """Write :meth:`to_dict` as YAML (read back by :meth:`from_yaml`)."""
+        Path(path).write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+
+    def num_updates(self, world_size: int = 1) -> int:
+        """Updates needed for ``total_steps`` with ``world_size`` processes."""
+        return math.ceil(self.total_steps / (self.ppo.num_steps_per_env * self.num_envs * world_size))
+
+    def to_rsl_rl_dict(self, rank: int = 0) -> dict:
+        """rsl-rl ``OnPolicyRunner`` configuration for process ``rank`` (seeds differ by rank)."""
+        ppo = asdict(self.ppo)
+        return {
+            "num_steps_per_env": ppo.pop("num_steps_per_env"),
+            "log_interval": self.log_interval,
+            "obs_groups": {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)},
+            "algorithm": {"class_name": "policies.train.ppo:SharedEncoderPPO", "optimizer": "adam", **ppo},
+            "actor": {"class_name": "policies.models.actor_critic:DepthLSTMModel", **self.model.model_kwargs(),
+                      "seed": derive_seed(self.seed, rank)},
+            "critic": {"class_name": "policies.models.actor_critic:SharedCritic"},
+            "logger": "tensorboard",
+        }  # fmt: skip
+
+
+def _from_dict(cls: type, data: object, where: str) -> object:
+    data = checked_keys(data, cls, ConfigError, where)
+    hints = typing.get_type_hints(cls)
+    kwargs = {
+        key: _from_dict(hints[key], value, f"{where}.{key}") if is_dataclass(hints[key]) else value
+        for key, value in data.items()
+    }
+    return cls(**kwargs)
+
+
+def _check_types(config: object) -> None:
+    """Check (and widen int -> float) every field against its annotation."""
+    hints = typing.get_type_hints(type(config))
+    for item in fields(config):
+        value, hint = getattr(config, item.name), hints[item.name]
+        options = typing.get_args(hint) if isinstance(hint, types.UnionType) else (hint,)
+        if value is None and type(None) in options:
+            continue
+        kind = next(option for option in options if option is not type(None))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            setattr(config, item.name, float(value))
+        elif isinstance(value, bool) != (kind is bool) or not isinstance(value, kind):
+            raise ConfigError(
+                f"{type(config).__name__}.{item.name}: expected {kind.__name__}, got {value!r} ({type(value).__name__})"
+            )
+
+
+def _expect(config: object, name: str, ok: bool, expected: str) -> None:
+    if not ok:
+        raise ConfigError(f"{type(config).__name__}.{name}: expected {expected}, got {getattr(config, name)!r}")
+
+
+MIN_DEPTH_SIZE = 36
+"""Smallest depth frame side the encoders take (the nature CNN's 8/4/3 kernels), pixels."""
+
+
+def preset_defaults(preset: str) -> dict:
+    """Run-config fields a preset decides (a nested dict: :data:`PRESETS` ``run`` and ``train``)."""
+    if preset not in PRESETS:
+        raise ConfigError(f"unknown preset {preset!r}; valid presets: {sorted(PRESETS)}")
+    values = {**copy.deepcopy(PRESETS[preset]["run"]), "train": copy.deepcopy(PRESETS[preset]["train"])}
+    if values["workers"] is None:
+        values["workers"] = min(os.cpu_count() or 1, values["train"]["num_envs"])
+    values["train"]["model"] = {"preset": preset}
+    return values
+
+
+@dataclass
+class RunConfig:
+    """One training run (module docstring).
+
+    Attributes
+    ----------
+    task : one of ``policies.envs.tasks.TASKS`` ("pointnav", "socialnav"), default "pointnav".
+    scenes : dataset card name / path (``datasets/*.yaml``) or a folder of mesh files.
+    split : split of the card (e.g. "train"); for a folder, its sub-folder of that name if present.
+    num_train_scenes : use only the first K scenes of the split (sorted ids), >= 1; None: all.
+    augment : augmentation spec (``augment.parse_stack``); "none" for none.
+    preset : "cpu" or "paper" (``ModelConfig.preset``; ``train.model.preset`` must agree).
+    depth_size : depth frame side, pixels, 36..1024.
+    workers : environment worker processes, >= 0 (0: environments step in the learner process).
+    learner_threads : torch intra-op threads of the learner process in both phases, >= 1; None: the
+        cores the workers leave (at least 1) during rollouts and every core during updates
+        (:class:`policies.train.loop.PhaseThreads`).
+    data_dir : folder of generated scenes (``DATA/<card>/``) and navmesh caches.
+    train : the PPO run (``train.out_dir`` is the run folder).
+    """
+
+    train: TrainConfig
+    task: str = "pointnav"
+    scenes: str = "procgen-mini"
+    split: str = "train"
+    num_train_scenes: int | None = None
+    augment: str = "none"
+    preset: str = "cpu"
+    depth_size: int = 64
+    workers: int = 2
+    learner_threads: int | None = None
+    data_dir: str = "runs/data"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.train, TrainConfig):
+            raise ConfigError(f"RunConfig.train: expected a TrainConfig, got {type(self.train).__name__}")
+        if self.task not in TASKS:
+            raise ConfigError(f"unknown task {self.task!r}; valid tasks: {list(TASKS)}")
+        if self.preset not in PRESETS:
+            raise ConfigError(f"unknown preset {self.preset!r}; valid presets: {sorted(PRESETS)}")
+        if self.train.model.preset != self.preset:
+            raise ConfigError(f"preset {self.preset!r} but train.model.preset is {self.train.model.preset!r}; "
+                              "give one preset")  # fmt: skip
+        for name in ("scenes", "split", "augment", "data_dir"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ConfigError(f"RunConfig.{name}: expected a non-empty string, got {getattr(self, name)!r}")
+        check_int("RunConfig", "depth_size", self.depth_size, MIN_DEPTH_SIZE, 1024, ConfigError)
+        check_int("RunConfig", "workers", self.workers, 0, 1024, ConfigError)
+        if self.num_train_scenes is not None:
+            check_int("RunConfig", "num_train_scenes", self.num_train_scenes, 1, 10**6, ConfigError)
+        if self.learner_threads is not None:
+            check_int("RunConfig", "learner_threads", self.learner_threads, 1, 1024, ConfigError)
+        stack = self.augment_stack()
+        self.augment = str(stack)
+        seen = stack.image.output_shape((1, self.depth_size, self.depth_size))[1:]
+        if min(seen) < MIN_DEPTH_SIZE:
+            raise ConfigError(f"depth_size {self.depth_size} with augment {self.augment!r}: the encoder would see "
+                              f"{seen[0]}x{seen[1]} frames, below {MIN_DEPTH_SIZE}x{MIN_DEPTH_SIZE}; use a larger depth_size")
+
+    def augment_stack(self):
+        """The parsed augmentation (``augment.AugmentStack``; curricula span ``train.total_steps``)."""
+        from augment import AugmentSpecError, parse_stack
+
+        try:
+            return parse_stack(self.augment, total_steps=self.train.total_steps)
+        except AugmentSpecError as error:
+            raise ConfigError(str(error).splitlines()[0] + " (valid: none, crop[:F], cutout[:MIN-MAX], dyn:N, "
+                              "dyn:A-B, joined with '+')") from None  # fmt: skip
+
+    @classmethod
+    def from_dict(cls, data: Mapping) -> RunConfig:
+        """Build from a mapping like ``config.yaml`` (``resolved`` ignored); unknown keys raise ConfigError."""
+        values = checked_keys(data, cls, ConfigError, extra=("resolved",))
+        values.pop("resolved", None)
+        if "train" not in values:
+            raise ConfigError("run config: missing 'train' (the TrainConfig: out_dir, total_steps, ...)")
+        values["train"] = TrainConfig.from_dict(values["train"])
+        return cls(**values)
+
+    @classmethod
+    def from_yaml(cls, path: str | Path) -> RunConfig:
+        """Read ``config.yaml`` (errors name the file)."""
+        try:
+            return cls.from_dict(read_yaml(path))
+        except ConfigError as error:
+            raise ConfigError(f"{path}: {error}") from None
+
+    def write_yaml(self, path: str | Path, resolved: Mapping | None = None) -> None:
+        """Write ``config.yaml``: :meth:`to_dict` with ``resolved`` (atomically: temporary file, then rename)."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+        temporary.write_text(yaml.safe_dump(self.to_dict(resolved), sort_keys=False))
+        os.replace(temporary, path)
+
+    def to_dict(self, resolved: Mapping | None = None) -> dict:
+        """Plain nested dict (``train`` as ``TrainConfig.to_dict()``), with ``resolved`` when given."""
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "train"}
+        out["train"] = self.train.to_dict()
+        if resolved is not None:
+            out["resolved"] = dict(resolved)
+        return out
+
+    def threads(self) -> tuple[int, int]:
+        """The learner's torch threads (during rollouts, during updates); see ``learner_threads``."""
+        if self.learner_threads is not None:
+            return self.learner_threads, self.learner_threads
+        cores = os.cpu_count() or 1
+        return (max(1, cores - self.workers) if self.workers else cores), cores
+
+
+RESUMABLE_FIELDS = ("total_steps", "checkpoint_every", "device", "log_interval", "workers", "learner_threads",
+                    "data_dir", "out_dir")
+"""RunConfig / TrainConfig fields that may change when a run resumes; every other must stay as stored."""
+
+
+def changed_on_resume(stored: RunConfig, config: RunConfig, where: str | Path = "config.yaml") -> None:
+    """Raise :class:`ConfigError` naming the fields of ``config`` that differ from the ``stored`` run's,
+    other than :data:`RESUMABLE_FIELDS` (``where``: the stored file, for the message)."""
+    old, new = stored.to_dict(), config.to_dict()
+    changed = [k for k in old if k not in RESUMABLE_FIELDS and k != "train" and old[k] != new[k]]
+    changed += [f"train.{k}" for k in old["train"] if k not in RESUMABLE_FIELDS and old["train"][k] != new["train"][k]]
+    if changed:
+        raise ConfigError(f"--resume: {', '.join(changed)} differ from {where}; only "
+                          f"{', '.join(RESUMABLE_FIELDS)} may change when resuming")  # fmt: skip
+
+
+def read_yaml(path: str | Path) -> dict:
+    """A YAML mapping from ``path`` (ConfigError naming the file when missing or not a mapping)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise ConfigError(f"{path}: cannot read the config: {error}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of run config keys, got {type(data).__name__}")
+    return data
+
+
+def merge(base: Mapping, overrides: Mapping) -> dict:
+    """``base`` with ``overrides`` applied, nested mappings merged key by key (neither is changed)."""
+    out = copy.deepcopy(dict(base))
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), Mapping):
+            out[key] = merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out

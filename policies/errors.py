@@ -1,0 +1,16 @@
+"""The errors of ``policies``: a bad setting and a bad command-line request.
+
+Both end ``policies ...`` with one line ``policies: error: MESSAGE`` and exit status 2; other
+dynnav errors (a bad mesh, a failed episode) exit with 1 (``policies.cli.main``).
+"""
+from __future__ import annotations
+
+__all__ = ["ConfigError", "UsageError"]
+
+
+class ConfigError(ValueError):
+    """A bad run, training or evaluation setting: the message names the key, the value and the valid choices."""
+
+
+class UsageError(ValueError):
+    """A bad command-line argument or request (an eval target that is no run folder, a missing --out, ...)."""

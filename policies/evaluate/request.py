@@ -1,0 +1,130 @@
+"""An evaluation as asked for: :class:`EvalRequest`, checked before anything heavy starts.
+
+:meth:`EvalRequest.from_args` turns ``policies eval`` / ``policies select`` arguments into a request
+(run folder, checkpoint, task, scenes, split, episodes file: light work only); a bad one raises
+:class:`policies.errors.UsageError`. :func:`pick_checkpoint` resolves ``--checkpoint``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from policies.config import RunConfig
+from policies.envs.scenes import resolve_scenes
+from policies.envs.tasks import TASKS
+from policies.errors import ConfigError, UsageError
+from policies.evaluate.episodes import BASELINES
+from policies.train.checkpoints import CHECKPOINT_NAME, latest_checkpoint
+
+__all__ = ["EvalRequest", "pick_checkpoint"]
+
+@dataclass
+class EvalRequest:
+    """One evaluation (or selection) as asked for; every field checked by :meth:`from_args`."""
+
+    kind: str
+    split: str
+    scenes: str
+    data_dir: str
+    task: str
+    depth_size: int
+    out_dir: str
+    episodes: int = 100
+    pedestrians: int | None = None
+    seed: int = 0
+    workers: int = 2
+    plots: int = 4
+    episodes_file: str | None = None
+    run_dir: str | None = None
+    checkpoint: str | None = None
+    run: RunConfig | None = None
+    quiet: bool = False
+    note: str = ""
+
+    @classmethod
+    def from_args(cls, args, select: bool) -> EvalRequest:
+        try:
+            return cls._from_args(args, select)
+        except ConfigError as error:
+            raise UsageError(str(error)) from None
+
+    @classmethod
+    def _from_args(cls, args, select: bool) -> EvalRequest:
+        run_dir = checkpoint = run = None
+        baseline = getattr(args, "baseline", None)
+        if baseline is not None and baseline not in BASELINES:
+            raise UsageError(f"unknown baseline {baseline!r}; valid baselines: {', '.join(BASELINES)}")
+        if args.target is not None:
+            target = Path(args.target)
+            if target.is_file():
+                run_dir, checkpoint = target.parent.parent, target
+            elif target.is_dir():
+                run_dir = target
+            else:
+                raise UsageError(f"{target}: no such run folder or checkpoint file")
+            if not (run_dir / "config.yaml").is_file():
+                raise UsageError(f"{run_dir}: not a training run folder (no config.yaml)")
+            run = RunConfig.from_yaml(run_dir / "config.yaml")
+            if checkpoint is None and not select:
+                checkpoint = pick_checkpoint(run_dir, args.checkpoint)
+            if select and latest_checkpoint(run_dir) is None:
+                raise UsageError(f"{run_dir}: no checkpoints to select from (checkpoints/model_XXXX.pt)")
+        task = args.task or (run.task if run else "pointnav")
+        if task not in TASKS:
+            raise UsageError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+        split = args.on if select else (args.split or "val")
+        scenes = args.scenes or (run.scenes if run else "procgen-mini")
+        data_dir = args.data_dir or (run.data_dir if run else "runs/data")
+        resolve_scenes(scenes, split, data_dir)
+        depth = getattr(args, "depth_size", None)
+        if run is not None and depth is not None and depth != run.depth_size:
+            raise UsageError(f"--depth-size {depth}: the run was trained on {run.depth_size} px frames")
+        if args.episodes_file is not None and not Path(args.episodes_file).is_file():
+            raise UsageError(f"--episodes-file {args.episodes_file}: no such file")
+        note = ""
+        selected = None if run_dir is None else run_dir / "selected.json"
+        picked = args.target is not None and Path(args.target).is_dir() and not select
+        if picked and selected.is_file() and args.checkpoint in ("auto", "selected"):
+            chosen_on = json.loads(selected.read_text())["split"]
+            note = f"using {checkpoint.name}, selected on {chosen_on} (selected.json)"
+            if chosen_on == split:
+                note += f"; evaluating on the selection split {split} overstates it (the paper reports val2)"
+        suffix = ("" if run is not None and task == run.task else f"-{task}") + (
+            "" if args.pedestrians is None else f"-ped{args.pedestrians}")
+        if select:
+            out = run_dir / "eval" / f"select-{split}{suffix}"
+        elif getattr(args, "out", None):
+            out = Path(args.out)
+        elif run is not None:
+            out = run_dir / "eval" / f"{split}-{checkpoint.stem}{suffix}"
+        else:
+            out = Path("runs") / "eval" / f"{baseline}-{Path(scenes).stem}-{split}{suffix}"
+        return cls(kind="checkpoint" if run is not None else baseline, split=split, scenes=scenes,
+                   data_dir=data_dir, task=task, depth_size=run.depth_size if run else (depth or 64),
+                   out_dir=str(out), episodes=args.episodes, pedestrians=args.pedestrians, seed=args.seed,
+                   workers=args.workers, plots=0 if select else args.plots, episodes_file=args.episodes_file,
+                   run_dir=None if run_dir is None else str(run_dir),
+                   checkpoint=None if checkpoint is None else str(checkpoint), run=run,
+                   quiet=args.quiet, note=note)  # fmt: skip
+
+
+def pick_checkpoint(run_dir: str | Path, choice: str = "auto") -> Path:
+    """The checkpoint ``choice`` names in a run: "auto" (``selected.json``, else the newest),
+    "latest", "selected" or a name ``model_XXXX``."""
+    run_dir = Path(run_dir)
+    selected = run_dir / "selected.json"
+    if choice in ("auto", "selected") and selected.is_file():
+        return run_dir / json.loads(selected.read_text())["checkpoint"]
+    if choice == "selected":
+        raise UsageError(f"{run_dir}: no selected.json; run 'policies select {run_dir} --on val1' first")
+    if choice in ("auto", "latest"):
+        latest = latest_checkpoint(run_dir)
+        if latest is None:
+            raise UsageError(f"{run_dir}: no checkpoints (checkpoints/model_XXXX.pt)")
+        return latest
+    path = run_dir / "checkpoints" / f"{Path(choice).stem}.pt"
+    if not CHECKPOINT_NAME.fullmatch(Path(choice).stem) or not path.is_file():
+        found = sorted(p.stem for p in (run_dir / "checkpoints").glob("model_*.pt"))
+        raise UsageError(f"--checkpoint {choice!r}: valid are auto, latest, selected or one of {found}")
+    return path

@@ -1,0 +1,100 @@
+"""rsl-rl's PPO over dynnav's one-network actor-critic, with finite checks on what it learns from.
+
+:class:`SharedEncoderPPO` is rsl-rl 5.5.1's ``PPO`` built over one
+:class:`policies.models.DepthLSTMModel` whose critic is a parameterless
+:class:`policies.models.SharedCritic` view (design in :mod:`policies.models.actor_critic`); its
+optimizer refuses steps on non-finite gradients. :func:`check_finite` / :func:`check_observations`
+check observations, rewards and actions at every rollout step (:class:`TrainingError` naming the
+group, the environments and the likely cause).
+"""
+from __future__ import annotations
+
+import warnings
+
+import torch
+from tensordict import TensorDict
+
+from policies.errors import ConfigError
+from rsl_rl.algorithms import PPO
+from rsl_rl.env import VecEnv
+from rsl_rl.storage import RolloutStorage
+from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
+
+__all__ = ["CAUSES", "SharedEncoderPPO", "TrainingError", "check_finite", "check_observations"]
+
+CAUSES = {
+    "depth": "the depth sensor (a ray hitting nothing, a degenerate mesh, normalization by zero range)",
+    "state": "the goal distance / heading (an infinite geodesic to a goal on another navmesh island, "
+    "an unset goal) or the previous action",
+    "rewards": "the reward (a geodesic distance change with an infinite geodesic, a bad success bonus)",
+    "actions": "the policy network itself (weights diverged: learning rate too high or a non-finite "
+    "input that reached the update)",
+}
+
+
+class TrainingError(RuntimeError):
+    """Training cannot go on (a non-finite observation, reward, action or gradient)."""
+
+
+def check_finite(name: str, tensor: torch.Tensor, where: str) -> None:
+    """Raise :class:`TrainingError` if floating ``tensor`` [num_envs, ...] holds NaN or inf."""
+    if not tensor.is_floating_point():
+        return
+    bad = ~torch.isfinite(tensor)
+    if bad.any():
+        envs = bad.reshape(bad.shape[0], -1).any(dim=1).nonzero().flatten().tolist()
+        raise TrainingError(
+            f"{name} {where} contains NaN or inf in environment(s) {envs[:16]}"
+            f"{' ...' if len(envs) > 16 else ''}; likely cause: {CAUSES.get(name, 'the environment')}"
+        )
+
+
+def check_observations(obs: TensorDict, where: str) -> None:
+    """Finite check of every observation group."""
+    for group, tensor in obs.items():
+        check_finite(group, tensor, where)
+
+
+def _check_gradients(optimizer: torch.optim.Optimizer, args: tuple, kwargs: dict) -> None:
+    """Optimizer pre-step hook: refuse a step on non-finite gradients (weights stay as they were)."""
+    grads = [p.grad for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
+    if grads and not torch.stack([torch.isfinite(g).all() for g in grads]).all():
+        raise TrainingError(
+            "the PPO loss or its gradient is NaN or inf, so the update was refused; likely causes: "
+            "learning rate too high, returns far beyond the value scale (reward too large), or a "
+            "non-finite observation / reward in the rollout"
+        )
+
+
+class SharedEncoderPPO(PPO):
+    """rsl-rl PPO over one actor-critic network: a ``DepthLSTMModel`` and its ``SharedCritic`` view.
+
+    Only construction differs from rsl-rl: the critic is built from the actor (so the optimizer
+    holds each parameter once and clipping covers the whole network), the observation sets of actor
+    and critic must agree, and the optimizer refuses steps on non-finite gradients.
+    """
+
+    @staticmethod
+    def construct_algorithm(obs: TensorDict, env: VecEnv, cfg: dict, device: str) -> SharedEncoderPPO:
+        """Build from the runner dict (see ``TrainConfig.to_rsl_rl_dict``); ``cfg["actor"]`` may hold
+        an ``image_augment`` object, passed on as is (not copied)."""
+        alg_class, alg_cfg = resolve_class(cfg["algorithm"])
+        actor_cfg = dict(cfg["actor"])
+        actor_class = resolve_callable(actor_cfg.pop("class_name"))
+        critic_class = resolve_callable(cfg["critic"]["class_name"])
+        cfg["obs_groups"] = resolve_obs_groups(obs, cfg["obs_groups"], ["actor", "critic"])
+        if cfg["obs_groups"]["actor"] != cfg["obs_groups"]["critic"]:
+            raise ConfigError(f"obs_groups: actor and critic share one network, so they must read the same "
+                              f"groups, got {cfg['obs_groups']}")  # fmt: skip
+        actor = actor_class(obs, cfg["obs_groups"], "actor", env.num_actions, **actor_cfg).to(device)
+        critic = critic_class(actor)
+        storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
+        alg = alg_class(actor, critic, storage, device=device, **alg_cfg, multi_gpu_cfg=cfg["multi_gpu"])
+        alg.optimizer.register_step_pre_hook(_check_gradients)
+        return alg
+
+    def update(self) -> dict[str, float]:
+        """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip."""
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=".*empty generator, no gradient clipping", category=UserWarning)
+            return super().update()
