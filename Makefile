@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.dynnav-installed
 TORCH  ?= torch==2.13.0
 
-.PHONY: setup test demo bench clean
+.PHONY: setup lint format test demo bench clean
 
 setup: $(STAMP)
 
@@ -16,6 +16,14 @@ $(STAMP): pyproject.toml tools/setup_system.sh
 	$(PY) -m pip install -q $(TORCH)
 	$(PY) -m pip install -q -e '.[all,test]'
 	touch $(STAMP)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+format: $(STAMP)
+	$(VENV)/bin/ruff check --fix .
+	$(VENV)/bin/ruff format .
 
 test: $(STAMP)
 	$(PY) -m pytest -q -p no:cacheprovider

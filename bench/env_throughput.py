@@ -19,8 +19,10 @@ Figures
 - ``env_overhead_ms_{res}px``: env CPU time per step minus the bare render's, resets included;
   ``step_overhead_ms_{res}px``: the same without the resets (the non-render cost of a step);
   ``reset_ms_{res}px``: CPU time of one reset (mostly ``NavMesh.distance_field``).
-- ``step_{crowd,motion,render,task}_us_{res}px_wall``: the env's own per-step phase timings (wall
-  clock, inflated on a loaded machine).
+- ``step_{crowd,motion,render,task}_us_{res}px_wall``: per-step phase timings (wall clock, inflated
+  on a loaded machine), measured by :class:`PhaseTimer` around the env's parts: ``crowd``
+  (pedestrian motion, collision check, actor set), ``motion`` (agent kinematics and collisions;
+  InteractiveNav: the physics), ``render`` (depth image and state), ``task`` (the rest of the step).
 - ``pybullet_env_steps_per_s_{res}px``: the same env with ``depth_source="pybullet"`` (row b);
   ``env_vs_pybullet_env_{res}px``: the ray-casting env's rate over it.
 - ``ratio_vs_raycast_128`` (goal >= 0.8), ``ratio_vs_pybullet_camera_128`` (goal >= 10).
@@ -71,6 +73,61 @@ TARGET_TRIANGLES = 200_000
 RESOLUTIONS = (64, 128, 256)
 
 
+class PhaseTimer:
+    """Wall-clock seconds NavEnv steps spend in each phase, by wrapping the methods that do the work.
+
+    Installed once per process (the wrappers are on the classes, so they time every env); ``reset()``
+    zeroes the sums, ``figures()`` returns seconds per phase plus ``step`` (all of ``NavEnv.step``),
+    ``task`` (the step minus the other phases) and ``steps``. Nested calls count once, in the outer phase.
+    """
+
+    PHASES = {"crowd": [("crowd.pedestrians", "Crowd", "step"), ("crowd.collision", "PedestrianCollisions", "update"),
+                        ("crowd.collision", "PedestrianCollisions", "check"), ("policies.envs.nav_env", "NavEnv", "_actors")],
+              "motion": [("policies.envs.world", "World", "move"), ("policies.envs.push_world", "PushWorld", "move")],
+              "render": [("policies.envs.nav_env", "NavEnv", "_observe")],
+              "step": [("policies.envs.nav_env", "NavEnv", "step")]}  # fmt: skip
+
+    def __init__(self) -> None:
+        import importlib
+
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)
+        self.steps = 0
+        self._depth = 0
+        for phase, targets in self.PHASES.items():
+            for module, cls, name in targets:
+                owner = getattr(importlib.import_module(module), cls)
+                setattr(owner, name, self._wrap(phase, getattr(owner, name)))
+
+    def _wrap(self, phase: str, method):
+        def timed(*args, **kwargs):
+            outer = phase == "step" or self._depth == 0
+            self._depth += phase != "step"
+            start = time.perf_counter()
+            try:
+                return method(*args, **kwargs)
+            finally:
+                self._depth -= phase != "step"
+                if outer or phase == "step":
+                    self.seconds[phase] += time.perf_counter() - start
+                if phase == "step":
+                    self.steps += 1
+
+        return timed
+
+    def reset(self) -> None:
+        self.seconds = dict.fromkeys(self.PHASES, 0.0)
+        self.steps = 0
+
+    def figures(self) -> dict:
+        out = dict(self.seconds)
+        out["task"] = out["step"] - out["crowd"] - out["motion"] - out["render"]
+        out["steps"] = self.steps
+        return out
+
+
+PHASES = None  # the PhaseTimer, installed by main()
+
+
 def prepare(folder: Path, episodes: int) -> NavEnvConfig:
     scene = generate_apartment("scan", seed=0, target_triangles=TARGET_TRIANGLES, name="scan")
     path = write_scene(scene, folder / "scan.glb")
@@ -88,7 +145,7 @@ class Runner:
     def __init__(self, config: NavEnvConfig, seed: int = 0):
         self.env = NavEnv(config)
         _, self.reset_info = self.env.reset(seed=seed)  # loads the scene, navmesh and proxy outside the timing
-        self.env.timings.update(dict.fromkeys(self.env.timings, 0.0))
+        PHASES.reset()
         self.step_cpu = self.reset_cpu = 0.0
         self.steps = self.resets = 0
         self.info = None
@@ -210,6 +267,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps")
     args = parser.parse_args()
+    global PHASES
+    PHASES = PhaseTimer()
     steps = 500 if args.quick else 2000
     pybullet_steps = 10 if args.quick else 60
     rng = np.random.default_rng(0)
@@ -225,7 +284,7 @@ def main() -> None:
             bare = 0.0
             for a in actions:  # lockstep: the bare render of each visited pose right after the step
                 bare += timed_render(sensor, run.step(a))
-            t = run.env.timings
+            t = PHASES.figures()
             print(f"env_steps_per_s_{res}px: {run.rate:.0f}")
             print(f"raycast_fps_{res}px: {steps / bare:.0f}")
             print(f"env_overhead_ms_{res}px: {((run.step_cpu + run.reset_cpu) - bare) / steps * 1e3:.3f}")
@@ -274,7 +333,7 @@ def main() -> None:
                 people = info["pedestrian_positions"]
                 actors = make(people[:, :2], people[:, 2], crowd.human_height, crowd.human_radius)
                 compositing += timed_render(sensor, info, actors) - timed_render(sensor, info)
-            t = run.env.timings
+            t = PHASES.figures()
             # crowd phase: its wall-clock share of the env's step; compositing: CPU over the steps' CPU
             share = t["crowd"] / t["step"] + max(compositing, 0.0) / run.step_cpu
             tag = "" if shape == "human" else "_cylinders"

@@ -1,7 +1,7 @@
 """Learner-only training throughput: rollout on the synthetic env + PPO update, per model preset.
 
 Measures what the learner costs without a simulator: policies.envs.fake.FakeNavVecEnv (noise depth,
-no rendering) driving policies.training's runner (rsl-rl 5.5.1 PPO, 128 steps per rollout, DD-PPO
+no rendering) driving policies.train's runner (rsl-rl 5.5.1 PPO, 128 steps per rollout, DD-PPO
 settings). Cases: the ``cpu`` preset at 64x64 with 16 envs and the ``paper`` preset (ResNet-18 +
 2x LSTM 512) at 128x128 with 8 envs, no image augmentation. Prints ``name: value`` lines: environment steps per second
 over the measured updates and the update's share of the wall time.
@@ -23,7 +23,8 @@ import time
 import torch
 
 from policies.envs.fake import FakeNavVecEnv
-from policies.training import ModelConfig, TrainConfig, build_runner
+from policies.config import ModelConfig, TrainConfig
+from policies.train.loop import build_runner
 
 CASES = (("cpu", 64, 16), ("paper", 128, 8))  # preset, frame size (px), environments
 

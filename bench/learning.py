@@ -40,12 +40,13 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from policies.evaluate import PolicySpec, evaluate, evaluation_pool, select_checkpoint  # noqa: E402
-from policies.evaluate.report import read_progress, smooth  # noqa: E402
 from policies.config import RunConfig, merge, preset_defaults  # noqa: E402
-from policies.run_setup import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
-from policies.train_run import run_training  # noqa: E402
-from policies.training import latest_checkpoint  # noqa: E402
+from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
+from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
+from policies.evaluate.report import read_progress, smooth  # noqa: E402
+from policies.evaluate.run import evaluate, select_checkpoint  # noqa: E402
+from policies.train.checkpoints import latest_checkpoint  # noqa: E402
+from policies.train.runner import run_training  # noqa: E402
 
 
 def main() -> int:

@@ -2,7 +2,7 @@
 
 The same pieces ``policies train`` uses: a VecNavEnv of NavEnvs (PointNav, no pedestrians, open3d
 depth on one thread per env) over worker processes, on one generated scan apartment (procgen-mini's
-``apt_000``, cached under ``runs/bench/data``), driving policies.training's runner (rsl-rl 5.5.1
+``apt_000``, cached under ``runs/bench/data``), driving policies.train's runner (rsl-rl 5.5.1
 PPO, DD-PPO settings, 128 steps per rollout). Cases:
 
 - ``cpu`` preset: 64x64 depth, 16 envs, 2 workers (the demo's settings);
@@ -10,10 +10,9 @@ PPO, DD-PPO settings, 128 steps per rollout). Cases:
   few updates (on a CPU one update takes about a minute);
 
 on the CPU and, when CUDA is available, with the learner on the GPU (the environments stay on CPU).
-Rollouts are pipelined (``TrainConfig.pipelined_collection``: the policy acts on one worker's envs
-while the other steps); for the cpu preset the same case is also run with rsl-rl's sequential loop
-(``_sequential``) and with the bf16 encoder (``_bf16``, ``ModelConfig.precision``), and
-``ratio_pipelined_vs_sequential_cpu_preset`` compares the first two (same process, same machine load).
+For the cpu preset the same case is also run with the bf16 encoder (``_bf16``,
+``ModelConfig.precision``), and ``ratio_bf16_vs_fp32_cpu_preset`` compares the two (same process,
+same machine load).
 ``--repeats R`` runs R interleaved rounds of a case's variants and prints each variant's median round
 (lower median for even R) plus ``..._min`` / ``..._max`` of its rate: this VM's speed drifts by
 10-20% over minutes, more than the variants differ.
@@ -49,9 +48,9 @@ import torch  # noqa: E402
 
 from policies.envs.factory import ShardedEnvFactory  # noqa: E402
 from policies.envs.vec_env import VecNavEnv  # noqa: E402
-from policies.run_setup import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
-from policies.train_run import PhaseThreads  # noqa: E402
-from policies.training import ModelConfig, TrainConfig, build_runner  # noqa: E402
+from policies.config import ModelConfig, TrainConfig  # noqa: E402
+from policies.envs.scenes import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
+from policies.train.loop import PhaseThreads, build_runner  # noqa: E402
 
 CASES = {"cpu": (64, 16, 2, 3), "paper": (128, 8, min(8, os.cpu_count() or 1), 1)}
 """preset -> (frame side px, envs, workers, measured updates by default)."""
@@ -74,13 +73,12 @@ def env_only(env: VecNavEnv, seconds: float) -> float:
 
 
 def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int,
-            pipelined: bool = True, precision: str = "fp32") -> dict:
+            precision: str = "fp32") -> dict:
     size, num_envs, workers, _ = CASES[preset]
     cores = os.cpu_count() or 1
     collect_threads, update_threads = (threads, threads) if threads else (max(1, cores - workers), cores)
     torch.set_num_threads(update_threads)  # as policies train
-    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, pipelined_collection=pipelined,
-                      model=ModelConfig(preset=preset, precision=precision))
+    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, model=ModelConfig(preset=preset, precision=precision))
     env = make_env(scenes, size, num_envs, workers)
     try:
         ceiling = env_only(env, env_seconds)
@@ -138,7 +136,7 @@ def main() -> int:
     parser.add_argument("--env-seconds", type=float, default=10.0, help="seconds of env-only stepping per case")
     parser.add_argument("--data-dir", default="runs/bench/data", help="where the apartment is generated")
     parser.add_argument("--no-variants", action="store_true",
-                        help="skip the cpu preset's sequential and bf16 variants")
+                        help="skip the cpu preset's bf16 variant")
     parser.add_argument("--threads", type=int, default=0,
                         help="torch threads of the learner in both phases (default: per phase, as policies train)")
     parser.add_argument("--repeats", type=int, default=1,
@@ -154,14 +152,14 @@ def main() -> int:
     for preset in args.cases.split(","):
         for device in devices:
             name = f"{preset}_preset" + ("" if device == "cpu" else "_cuda")
-            variants = [("", True, "fp32")]
+            variants = [("", "fp32")]
             if preset == "cpu" and device == "cpu" and not args.no_variants:
-                variants += [("_sequential", False, "fp32"), ("_bf16", True, "bf16")]
-            rounds = {tag: [] for tag, _, _ in variants}
+                variants += [("_bf16", "bf16")]
+            rounds = {tag: [] for tag, _ in variants}
             for _ in range(args.repeats):  # interleaved: a drift of the machine's speed hits every variant alike
-                for tag, pipelined, precision in variants:
+                for tag, precision in variants:
                     rounds[tag].append(measure(scenes, preset, device, args.updates or CASES[preset][3],
-                                               args.env_seconds, args.threads, pipelined, precision))
+                                               args.env_seconds, args.threads, precision))
             rates = {}
             for tag, results in rounds.items():
                 results = sorted(results, key=lambda figures: figures["train_steps_per_s"])
@@ -172,8 +170,8 @@ def main() -> int:
                 if len(results) > 1:
                     print(f"train_steps_per_s_{name}{tag}_min: {results[0]['train_steps_per_s']:.1f}")
                     print(f"train_steps_per_s_{name}{tag}_max: {results[-1]['train_steps_per_s']:.1f}")
-            if "_sequential" in rates:
-                print(f"ratio_pipelined_vs_sequential_{name}: {rates[''] / rates['_sequential']:.2f}", flush=True)
+            if "_bf16" in rates:
+                print(f"ratio_bf16_vs_fp32_{name}: {rates['_bf16'] / rates['']:.2f}", flush=True)
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
     return 0
 

@@ -59,17 +59,17 @@ OBS_GROUPS = ("depth", "state")
 """Observation groups the policy reads (actor and critic alike), in this order."""
 
 PRESETS = {
-    "paper": {
-        "model": {"encoder": "resnet18", "encoder_width": 32, "visual_features": 512,
-                  "rnn_hidden_dim": 512, "rnn_num_layers": 2},
-        "run": {"depth_size": 128, "workers": None},
-        "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
-    },
     "cpu": {
         "model": {"encoder": "nature_cnn", "encoder_width": 32, "visual_features": 256,
                   "rnn_hidden_dim": 256, "rnn_num_layers": 1},
         "run": {"depth_size": 64, "workers": 2},
         "train": {"num_envs": 16, "checkpoint_every": 10, "total_steps": 5_000_000, "log_interval": 0},
+    },
+    "paper": {
+        "model": {"encoder": "resnet18", "encoder_width": 32, "visual_features": 512,
+                  "rnn_hidden_dim": 512, "rnn_num_layers": 2},
+        "run": {"depth_size": 128, "workers": None},
+        "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
     },
 }  # fmt: skip
 """The presets: ``model`` the :class:`ModelConfig` sizes, ``run`` / ``train`` the :class:`RunConfig`

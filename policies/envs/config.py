@@ -68,8 +68,9 @@ class NavEnvConfig:
         "raycast" (scenekit's open3d DepthSensor) or "pybullet" (``getCameraImage``, for comparison).
     robot : RobotSpec
         The agent: body radius / height, speed limits (m/s and rad/s at action 1), mass, camera
-        mount; default the LoCoBot (``scenekit.robot.LOCOBOT``). ``navmesh`` and ``depth`` must
-        agree with it (``NavMeshSettings.for_robot``, ``DepthSensorSettings.for_robot``).
+        mount; default the LoCoBot (``scenekit.robot.LOCOBOT``). ``navmesh`` must agree with its body
+        (``NavMeshSettings.for_robot``); ``depth`` takes its camera mount by default
+        (``DepthSensorSettings.for_robot``) and may move the camera for experiments.
     navmesh : NavMeshSettings
         Navmesh build settings; agent_radius / agent_height must be the robot's.
     navmesh_dir : str or None
@@ -146,15 +147,11 @@ class NavEnvConfig:
         for name, kind in _NESTED.items():
             if not isinstance(getattr(self, name), kind):
                 raise NavEnvError(f"NavEnvConfig.{name} must be {kind.__name__}, got {type(getattr(self, name)).__name__}")
-        robot, navmesh, depth = self.robot, self.navmesh, self.depth
+        robot, navmesh = self.robot, self.navmesh
         if (navmesh.agent_radius, navmesh.agent_height) != (robot.radius, robot.height):
             raise NavEnvError(f"NavEnvConfig.navmesh: agent_radius / agent_height {navmesh.agent_radius:g} / "
                               f"{navmesh.agent_height:g} m differ from the robot's {robot.radius:g} / {robot.height:g} m "
                               "(use NavMeshSettings.for_robot(robot))")  # fmt: skip
-        if (depth.sensor_height, depth.pitch_deg) != (robot.camera_height, robot.camera_pitch_deg):
-            raise NavEnvError(f"NavEnvConfig.depth: sensor_height / pitch_deg {depth.sensor_height:g} m / "
-                              f"{depth.pitch_deg:g} deg differ from the robot's camera mount {robot.camera_height:g} m / "
-                              f"{robot.camera_pitch_deg:g} deg (use DepthSensorSettings.for_robot(robot, ...))")  # fmt: skip
         if self.pedestrians is not None:
             _integer("pedestrians", self.pedestrians, 0, 100)
         _integer("seed", self.seed, 0, 2 ** 64 - 1)
