@@ -2,7 +2,7 @@
 
 - :class:`Crowd` / :class:`CrowdSettings` (``crowd.pedestrians``): per-episode endpoints,
   paths and speeds drawn from a ``numpy.random.Generator``; vectorized ping-pong motion;
-  ``actors()`` for ``scenekit.depth.DepthSensor``.
+  ``actors()`` for ``scenekit.render.depth.DepthSensor``.
 - :class:`PedestrianCollisions` (``crowd.collision``): the paper's rule, a collision when the
   agent's center is within 0.3 m (2-D) of a pedestrian's; analytic (default) or python-fcl.
 

@@ -6,11 +6,11 @@ The rule
 it" (paper, Success Criteria). As in iGibson's ``pedestrian_collision_threshold`` this is
 the 2-D (horizontal) *center-to-center* distance: with ``c_i = |agent_xy - pedestrian_xy_i|``
 (meters, world frame) the agent collides when ``min_i c_i <= collision_distance``
-(0.3 m). Heights play no part: pedestrians walk on the agent's island.
+(:data:`COLLISION_DISTANCE`, 0.3 m). Heights play no part: pedestrians walk on the agent's island.
 
 The same rule as geometry
 -------------------------
-An agent body of radius ``r_a = agent_radius`` (LoCoBot 0.18 m) against pedestrian bodies
+An agent body of radius ``r_a = agent_radius`` (``LOCOBOT.radius``, 0.18 m) against pedestrian bodies
 of radius ``r_c = collision_distance - agent_radius`` (0.12 m), all vertical, of the same
 height and standing on the same plane: the surface distance is exactly ``c_i - 0.3``, so
 collision <=> surface distance <= 0. :class:`PedestrianCollisions` with ``backend="fcl"``
@@ -41,10 +41,16 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["BACKENDS", "CollisionCheck", "CrowdError", "PedestrianCollisions"]
+from scenekit.robot import LOCOBOT, RobotSpec
+from scenekit.settings import check_choice, check_real
+
+__all__ = ["BACKENDS", "COLLISION_DISTANCE", "CollisionCheck", "CrowdError", "PedestrianCollisions"]
 
 #: Valid values of ``PedestrianCollisions(backend=...)``.
 BACKENDS = ("analytic", "fcl")
+#: The paper's rule: the agent collides when its center is within this 2-D distance of a
+#: pedestrian's, meters. The pedestrian body radius is this minus the robot radius (0.12 m for LoCoBot).
+COLLISION_DISTANCE = 0.3
 
 
 class CrowdError(ValueError):
@@ -71,12 +77,8 @@ class CollisionCheck(NamedTuple):
 
 
 def _positive(value, name: str, high: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise CrowdError(f"PedestrianCollisions.{name} must be a number (meters), got {value!r}")
-    value = float(value)
-    if not (math.isfinite(value) and 0.0 < value <= high):
-        raise CrowdError(f"PedestrianCollisions.{name} must be in (0, {high:g}] m, got {value!r}")
-    return value
+    """A length in meters in (0, ``high``], else :class:`CrowdError` naming the field."""
+    return check_real("PedestrianCollisions", name, value, 0.0, high, CrowdError, low_open=True)
 
 
 def _xy(value, name: str, shape: tuple) -> np.ndarray:
@@ -103,13 +105,15 @@ class PedestrianCollisions:
     Parameters
     ----------
     agent_radius : float
-        Agent radius r_a, meters, (0, collision_distance); LoCoBot 0.18.
+        Agent radius r_a, meters, (0, collision_distance); default ``LOCOBOT.radius`` (0.18).
     agent_height : float
-        Height of the agent and pedestrian bodies in the fcl backend, meters, (0, 5]; the
-        result does not depend on it (all bodies share it and stand on one plane).
+        Height of the agent and pedestrian bodies in the fcl backend, meters, (0, 5]; default
+        ``LOCOBOT.height`` (0.8). The result does not depend on it (all bodies share it and stand
+        on one plane).
     collision_distance : float
         Center-to-center distance at or below which the agent collides, meters, (0, 10];
-        the paper's 0.3. The pedestrian body radius is ``collision_distance - agent_radius``.
+        :data:`COLLISION_DISTANCE`, the paper's 0.3. The pedestrian body radius is
+        ``collision_distance - agent_radius``.
     backend : {"analytic", "fcl"}
         ``"analytic"`` (default, fast) or ``"fcl"`` (python-fcl capsules, the reference).
 
@@ -125,8 +129,8 @@ class PedestrianCollisions:
         arrays of the wrong shape.
     """
 
-    def __init__(self, agent_radius: float = 0.18, agent_height: float = 0.8,
-                 collision_distance: float = 0.3, backend: str = "analytic"):
+    def __init__(self, agent_radius: float = LOCOBOT.radius, agent_height: float = LOCOBOT.height,
+                 collision_distance: float = COLLISION_DISTANCE, backend: str = "analytic"):
         self.collision_distance = _positive(collision_distance, "collision_distance", 10.0)
         self.agent_radius = _positive(agent_radius, "agent_radius", 10.0)
         self.agent_height = _positive(agent_height, "agent_height", 5.0)
@@ -134,14 +138,20 @@ class PedestrianCollisions:
             raise CrowdError(f"PedestrianCollisions.agent_radius ({self.agent_radius:g} m) must be below "
                              f"collision_distance ({self.collision_distance:g} m): the pedestrian body "
                              f"radius is their difference")
-        if backend not in BACKENDS:
-            raise CrowdError(f"PedestrianCollisions.backend must be one of {', '.join(BACKENDS)}; got {backend!r}")
-        self.backend = backend
+        self.backend = check_choice("PedestrianCollisions", "backend", backend, BACKENDS, CrowdError)
         self._agent_xy = np.zeros(2)
         self._pedestrian_xy = np.zeros((0, 2))
         self._count = None
         self._fcl = None
         self.reset(0)
+
+    @classmethod
+    def for_robot(cls, robot: RobotSpec = LOCOBOT, collision_distance: float = COLLISION_DISTANCE,
+                  backend: str = "analytic") -> PedestrianCollisions:
+        """The checker of ``robot``: its radius and height (meters) as the agent body."""
+        if not isinstance(robot, RobotSpec):
+            raise CrowdError(f"PedestrianCollisions.for_robot: expected a RobotSpec, got {type(robot).__name__}")
+        return cls(robot.radius, robot.height, collision_distance, backend)
 
     def __repr__(self) -> str:
         return (f"PedestrianCollisions(agent_radius={self.agent_radius:g}, agent_height={self.agent_height:g}, "
@@ -149,7 +159,7 @@ class PedestrianCollisions:
 
     @property
     def pedestrian_radius(self) -> float:
-        """r_c = collision_distance - agent_radius, meters (0.12 by default)."""
+        """r_c = collision_distance - agent_radius, meters (0.3 - 0.18 = 0.12 by default)."""
         return self.collision_distance - self.agent_radius
 
     @property

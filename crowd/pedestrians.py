@@ -18,7 +18,8 @@ Per episode (:meth:`Crowd.reset`), for each pedestrian in order
    episode at the drawn point farthest from the agent start (its path is that one
    point; it may then be closer than the clearance, there was no better point).
 2. Speed factor ``f`` uniform in [``speed_factor_min``, ``speed_factor_max``]: the
-   pedestrian walks at ``agent_max_linear * f`` and turns at ``agent_max_angular * f``.
+   pedestrian walks at ``robot.max_linear_speed * f`` and turns at ``robot.max_angular_speed * f``
+   (the robot given to :class:`Crowd`, LoCoBot by default: 0.5 m/s and pi/2 rad/s).
 3. Start (``start_position``): ``"endpoint"`` (default) starts at the first endpoint
    heading along the first segment; ``"along_path"`` starts at a uniformly random
    arc length of the path, walking towards a random end (up to 8 draws must keep it
@@ -55,9 +56,10 @@ from pathlib import Path
 
 import numpy as np
 
-from crowd.collision import CrowdError, PedestrianCollisions
-from scenekit.actors import HUMAN_PARTS, ActorSet
-from scenekit.settings import checked_keys
+from crowd.collision import COLLISION_DISTANCE, CrowdError, PedestrianCollisions
+from scenekit.render.actors import HUMAN_PARTS, ActorSet
+from scenekit.robot import LOCOBOT, RobotSpec
+from scenekit.settings import check_choice, check_int, check_real, checked_keys
 
 __all__ = ["ACTOR_SHAPES", "START_POSITIONS", "Crowd", "CrowdSettings", "CrowdError"]
 
@@ -65,16 +67,17 @@ __all__ = ["ACTOR_SHAPES", "START_POSITIONS", "Crowd", "CrowdSettings", "CrowdEr
 START_POSITIONS = ("endpoint", "along_path")
 #: Valid ``CrowdSettings.actor_shape`` values (see :meth:`Crowd.actors`).
 ACTOR_SHAPES = ("human", "cylinder")
-#: Field -> (low, high, unit) ranges of CrowdSettings (inclusive unless noted in _OPEN_LOW).
+#: Float field -> (low, high) ranges of CrowdSettings (meters or factors; inclusive unless in _OPEN_LOW).
 _RANGES = {
-    "min_endpoint_distance": (0.0, 1000.0, "m"), "relax_factor": (0.0, 1.0, ""),
-    "min_relaxed_distance": (0.0, 1000.0, "m"), "min_start_clearance": (0.0, 100.0, "m"),
-    "speed_factor_min": (0.0, 10.0, ""), "speed_factor_max": (0.0, 10.0, ""),
-    "max_tries": (1, 100_000, ""), "human_height": (0.0, 5.0, "m"), "human_radius": (0.0, 2.0, "m"),
-    "collision_radius": (0.0, 2.0, "m"),
+    "min_endpoint_distance": (0.0, 1000.0), "relax_factor": (0.0, 1.0),
+    "min_relaxed_distance": (0.0, 1000.0), "min_start_clearance": (0.0, 100.0),
+    "speed_factor_min": (0.0, 10.0), "speed_factor_max": (0.0, 10.0),
+    "human_height": (0.0, 5.0), "human_radius": (0.0, 2.0), "collision_distance": (0.0, 10.0),
 }
 _OPEN_LOW = {"relax_factor", "speed_factor_min", "speed_factor_max", "human_height", "human_radius",
-             "collision_radius"}
+             "collision_distance"}
+#: Range of CrowdSettings.max_tries.
+_MAX_TRIES = (1, 100_000)
 _MIN_SEGMENT = 1e-6  # m; shorter path segments are merged away
 _ALONG_PATH_DRAWS = 8
 _REVERSAL = 1e-9  # rad; turns this close to pi are made counterclockwise
@@ -113,9 +116,10 @@ class CrowdSettings:
     actor_shape : {"human", "cylinder"}
         "human": legs, torso and head cylinders (``ActorSet.from_humans``, 3 per person);
         "cylinder": one ``human_height`` x ``human_radius`` cylinder (cheaper to render).
-    collision_radius : float
-        Pedestrian body radius for collisions, meters, (0, 2]; 0.12 = the paper's 0.3 m
-        center distance minus the LoCoBot radius 0.18 (``crowd.collision``).
+    collision_distance : float
+        The agent collides when its center is within this 2-D distance of a pedestrian's,
+        meters, (0, 10]; the paper's 0.3 (``crowd.collision.COLLISION_DISTANCE``). The
+        pedestrian body radius is this minus the robot radius (0.12 for LoCoBot).
     """
 
     min_endpoint_distance: float = 3.0
@@ -129,22 +133,15 @@ class CrowdSettings:
     human_height: float = 1.7
     human_radius: float = 0.25
     actor_shape: str = "human"
-    collision_radius: float = 0.12
+    collision_distance: float = COLLISION_DISTANCE
 
     def __post_init__(self):
-        for name, (low, high, unit) in _RANGES.items():
-            value = getattr(self, name)
-            integer = name == "max_tries"
-            kinds = (int, np.integer) if integer else (int, float, np.integer, np.floating)
-            if isinstance(value, bool) or not isinstance(value, kinds) or not math.isfinite(value):
-                what = "an int" if integer else "a finite number"
-                raise CrowdError(f"CrowdSettings.{name} must be {what}, got {value!r}")
-            open_low = name in _OPEN_LOW
-            if not ((low < value if open_low else low <= value) and value <= high):
-                bracket = "(" if open_low else "["
-                raise CrowdError(f"CrowdSettings.{name} must be in {bracket}{low:g}, {high:g}] {unit}".rstrip()
-                                 + f", got {value!r}")
-            object.__setattr__(self, name, int(value) if integer else float(value))
+        for name, (low, high) in _RANGES.items():
+            value = check_real("CrowdSettings", name, getattr(self, name), low, high, CrowdError,
+                               low_open=name in _OPEN_LOW)
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "max_tries", check_int("CrowdSettings", "max_tries", self.max_tries, *_MAX_TRIES,
+                                                        CrowdError))
         if self.speed_factor_min > self.speed_factor_max:
             raise CrowdError(f"CrowdSettings.speed_factor_min ({self.speed_factor_min:g}) must not exceed "
                              f"speed_factor_max ({self.speed_factor_max:g})")
@@ -152,9 +149,7 @@ class CrowdSettings:
             raise CrowdError(f"CrowdSettings.min_relaxed_distance ({self.min_relaxed_distance:g} m) must not "
                              f"exceed min_endpoint_distance ({self.min_endpoint_distance:g} m)")
         for name, choices in (("start_position", START_POSITIONS), ("actor_shape", ACTOR_SHAPES)):
-            if getattr(self, name) not in choices:
-                raise CrowdError(f"CrowdSettings.{name} must be one of {', '.join(choices)}; "
-                                 f"got {getattr(self, name)!r}")
+            check_choice("CrowdSettings", name, getattr(self, name), choices, CrowdError)
 
     @classmethod
     def from_dict(cls, values: dict) -> "CrowdSettings":
@@ -245,10 +240,10 @@ class Crowd:
         The scene's navmesh (pedestrians stay on it but are not part of it).
     count : int
         Number of pedestrians, >= 0 (the paper: 3 to 18).
-    agent_max_linear : float
-        The agent's maximum linear speed, m/s, > 0 (paper 0.5).
-    agent_max_angular : float
-        The agent's maximum angular speed, rad/s, > 0 (paper pi/2).
+    robot : scenekit.robot.RobotSpec
+        The agent: pedestrians walk at its ``max_linear_speed`` (m/s) and turn at its
+        ``max_angular_speed`` (rad/s) times their speed factor, and :meth:`collision_checker`
+        uses its body. Default ``LOCOBOT`` (0.5 m/s, pi/2 rad/s, radius 0.18 m).
     settings : CrowdSettings
 
     Attributes (after :meth:`reset`)
@@ -274,15 +269,11 @@ class Crowd:
         Seconds into the current cycle, in [0, cycle_periods).
     """
 
-    def __init__(self, navmesh, count: int, agent_max_linear: float = 0.5,
-                 agent_max_angular: float = math.pi / 2, settings: CrowdSettings = CrowdSettings()):
+    def __init__(self, navmesh, count: int, robot: RobotSpec = LOCOBOT, settings: CrowdSettings = CrowdSettings()):
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or count < 0:
             raise CrowdError(f"Crowd count must be an int >= 0, got {count!r}")
-        for name, value in (("agent_max_linear", agent_max_linear), ("agent_max_angular", agent_max_angular)):
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-                    or not (math.isfinite(value) and value > 0):
-                unit = "m/s" if name == "agent_max_linear" else "rad/s"
-                raise CrowdError(f"Crowd {name} must be a finite number > 0 ({unit}), got {value!r}")
+        if not isinstance(robot, RobotSpec):
+            raise CrowdError(f"Crowd robot must be a scenekit RobotSpec, got {type(robot).__name__}")
         if not isinstance(settings, CrowdSettings):
             raise CrowdError(f"Crowd settings must be CrowdSettings, got {type(settings).__name__}")
         for attr in ("sample_navigable", "shortest_path", "island_of", "islands"):
@@ -291,8 +282,7 @@ class Crowd:
                                  f"got {type(navmesh).__name__}")
         self.navmesh = navmesh
         self.count = int(count)
-        self.agent_max_linear = float(agent_max_linear)
-        self.agent_max_angular = float(agent_max_angular)
+        self.robot = robot
         self.settings = settings
         self.island = None
         self._set_paths([np.zeros((1, 3))] * self.count, np.ones(self.count))  # standing until reset
@@ -301,7 +291,7 @@ class Crowd:
 
     def __repr__(self) -> str:
         return (f"Crowd(navmesh={getattr(self.navmesh, 'scene_name', '?')!r}, count={self.count}, "
-                f"agent_max_linear={self.agent_max_linear:g}, agent_max_angular={self.agent_max_angular:g})")
+                f"robot={self.robot!r})")
 
     # ---------------------------------------------------------------- episode
     def reset(self, rng: np.random.Generator, agent_start, island: int | None = None,
@@ -400,8 +390,8 @@ class Crowd:
         n = len(paths)
         self.paths = paths
         self.speed_factors = np.asarray(factors, dtype=np.float64)
-        speed = self.agent_max_linear * self.speed_factors
-        omega = self.agent_max_angular * self.speed_factors
+        speed = self.robot.max_linear_speed * self.speed_factors
+        omega = self.robot.max_angular_speed * self.speed_factors
         tables = [_cycle(p, v, w) for p, v, w in zip(paths, speed, omega)]
         self.cycle_periods = np.array([t[-1, _T0] + t[-1, _DUR] if len(p) >= 2 else 1.0
                                        for t, p in zip(tables, paths)], dtype=np.float64)
@@ -493,16 +483,13 @@ class Crowd:
         return ActorSet.unchecked(cylinder_xy=xy, cylinder_base_z=base, cylinder_height=self._part_height,
                                   cylinder_radius=self._part_radius)
 
-    def collision_checker(self, agent_radius: float = 0.18, agent_height: float = 0.8,
-                          backend: str = "analytic") -> PedestrianCollisions:
-        """A :class:`~crowd.collision.PedestrianCollisions` sized to ``count``.
+    def collision_checker(self, backend: str = "analytic") -> PedestrianCollisions:
+        """A :class:`~crowd.collision.PedestrianCollisions` for the crowd's robot, sized to ``count``.
 
-        Its collision distance is ``agent_radius + settings.collision_radius``: the paper's
-        0.3 m for the LoCoBot's 0.18 m. An agent of another radius keeps the pedestrians'
-        0.12 m body (the geometric reading of the rule); to keep 0.3 m center distance for
-        any radius build ``PedestrianCollisions(collision_distance=0.3)`` directly.
+        The agent body is ``robot.radius`` x ``robot.height`` (meters) and it collides within
+        ``settings.collision_distance`` (the paper's 0.3 m, center to center) of a pedestrian;
+        the pedestrian body radius is their difference (0.12 m for LoCoBot).
         """
-        checker = PedestrianCollisions(agent_radius, agent_height, agent_radius + self.settings.collision_radius,
-                                       backend)
+        checker = PedestrianCollisions.for_robot(self.robot, self.settings.collision_distance, backend)
         checker.reset(self.count)
         return checker

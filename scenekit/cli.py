@@ -9,9 +9,7 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
-
-from scenekit.navmesh import NavMeshError, NavMeshSettings
+from scenekit.navmesh.mesh import NavMeshError, NavMeshSettings
 
 
 def _settings(args) -> NavMeshSettings:
@@ -34,7 +32,7 @@ def _add_agent_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_build_navmesh(args) -> int:
-    from scenekit.batch import build_navmeshes
+    from scenekit.navmesh.cache import build_navmeshes
 
     results = build_navmeshes(
         args.scans, settings=_settings(args), out_dir=args.out, up=args.up, scale=args.scale,
@@ -64,8 +62,8 @@ def cmd_build_navmesh(args) -> int:
 
 def _load_navmesh_or_scene(target: str, args):
     """A path to a mesh (navmesh built or loaded from cache) or to a saved navmesh."""
-    from scenekit.batch import ensure_navmesh
-    from scenekit.navmesh import NavMesh
+    from scenekit.navmesh.cache import ensure_navmesh
+    from scenekit.navmesh.mesh import NavMesh
 
     path = Path(target)
     if ".navmesh" in path.name:
@@ -114,7 +112,7 @@ def cmd_topdown(args) -> int:
 
 
 def cmd_generate(args) -> int:
-    from scenekit.procgen import generate_dataset
+    from scenekit.procgen.generator import generate_dataset
 
     paths = generate_dataset(args.style, args.count, args.seed, args.out, progress=not args.quiet)
     print(f"wrote {len(paths)} scenes to {args.out}")
@@ -124,8 +122,9 @@ def cmd_generate(args) -> int:
 def cmd_episodes(args) -> int:
     from tqdm import tqdm
 
-    from scenekit.batch import ensure_navmesh, find_meshes
-    from scenekit.episodes import EpisodeSettings, generate_episodes, save_episodes, scene_seed
+    from scenekit.navmesh.cache import ensure_navmesh, find_meshes
+    from scenekit.episodes import EpisodeSettings, generate_episodes, save_episodes
+    from scenekit.seeding import episode_generation_rng
 
     root = Path(args.scenes)
     paths = find_meshes(root)
@@ -137,7 +136,7 @@ def cmd_episodes(args) -> int:
         _, navmesh = ensure_navmesh(path, settings=_settings(args), cache_dir=args.navmesh_dir,
                                     up=args.up, scale=args.scale)
         scene_id = str(path.relative_to(root)) if root.is_dir() else path.name
-        rng = np.random.default_rng(scene_seed(args.seed, scene_id))
+        rng = episode_generation_rng(args.seed, scene_id)
         episodes += generate_episodes(navmesh, scene_id, args.per_scene, rng, settings, first_id=len(episodes))
     save_episodes(episodes, args.out)
     print(f"wrote {len(episodes)} episodes from {len(paths)} scenes to {args.out}")

@@ -21,7 +21,6 @@ least 1.5 m; uniform random start yaw.
 from __future__ import annotations
 
 import gzip
-import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from scenekit.settings import checked_keys
+from scenekit.settings import check_int, check_real, checked_keys
 
 
 class EpisodeError(ValueError):
@@ -69,18 +68,18 @@ class EpisodeSettings:
     max_attempts_per_episode: int = 200
 
     def __post_init__(self):
-        if not 0 <= self.min_geodesic < self.max_geodesic:
+        # (name, low, low end open): meters except the ratio; no upper bound
+        for name, low, low_open in (("min_geodesic", 0.0, False), ("max_geodesic", 0.0, False),
+                                    ("max_height_difference", 0.0, False), ("ratio_threshold", 1.0, False),
+                                    ("min_island_radius", 0.0, False), ("goal_radius", 0.0, True)):
+            check_real("EpisodeSettings", name, getattr(self, name), low, math.inf, EpisodeError,
+                       low_open=low_open, high_open=True)
+        for name in ("retries_per_goal", "max_attempts_per_episode"):
+            check_int("EpisodeSettings", name, getattr(self, name), 1, math.inf, EpisodeError)
+        if not self.min_geodesic < self.max_geodesic:
             raise EpisodeError(
-                f"need 0 <= min_geodesic < max_geodesic, got {self.min_geodesic}, {self.max_geodesic}"
+                f"EpisodeSettings: need min_geodesic < max_geodesic, got {self.min_geodesic}, {self.max_geodesic}"
             )
-        if self.max_height_difference < 0:
-            raise EpisodeError(f"max_height_difference must be >= 0, got {self.max_height_difference}")
-        if self.ratio_threshold < 1.0:
-            raise EpisodeError(f"ratio_threshold must be >= 1, got {self.ratio_threshold}")
-        if self.min_island_radius < 0 or self.goal_radius <= 0:
-            raise EpisodeError("min_island_radius must be >= 0 and goal_radius > 0")
-        if self.retries_per_goal < 1 or self.max_attempts_per_episode < 1:
-            raise EpisodeError("retries_per_goal and max_attempts_per_episode must be >= 1")
 
     @classmethod
     def from_dict(cls, d: dict) -> "EpisodeSettings":
@@ -248,12 +247,6 @@ def load_episodes(path: str | Path) -> list[PointNavEpisode]:
 
 
 # ---------------------------------------------------------------- generation
-def scene_seed(seed: int, scene_id: str) -> np.random.SeedSequence:
-    """The seed sequence of one scene's draws: (global seed, stable hash of the scene id)."""
-    digest = int.from_bytes(hashlib.sha256(scene_id.encode()).digest()[:8], "little")
-    return np.random.SeedSequence([int(seed), digest])
-
-
 def _ratio_sample_rate(ratio: float) -> float:
     return 20.0 * (ratio - 0.98) ** 2
 

@@ -14,9 +14,9 @@ import hashlib
 import numpy as np
 
 __all__ = [
-    "ENVIRONMENT_STREAM", "EPISODE_STREAMS", "derive_seed", "environment_seed", "episode_stream_rng",
-    "env_shard_seed", "evaluation_episode_seed", "procgen_scene_seed", "scene_schedule_rng",
-    "scene_sequence", "training_episode_seed",
+    "ENVIRONMENT_STREAM", "EPISODE_STREAMS", "dataset_split_rng", "derive_seed", "environment_seed",
+    "episode_generation_rng", "episode_stream_rng", "env_shard_seed", "evaluation_episode_seed",
+    "procgen_scene_seed", "scene_schedule_rng", "scene_sequence", "training_episode_seed",
 ]  # fmt: skip
 
 ENVIRONMENT_STREAM = 7919
@@ -81,3 +81,14 @@ def episode_stream_rng(seed: int, scene_id: str, index: int, stream: str = "epis
 def scene_schedule_rng(seed: int, cycle: int) -> np.random.Generator:
     """The generator that shuffles an env's scene order in schedule cycle ``cycle``."""
     return np.random.default_rng(np.random.SeedSequence([int(seed), int(cycle)]))
+
+
+def episode_generation_rng(seed: int, scene_id: str) -> np.random.Generator:
+    """The generator that draws scene ``scene_id``'s episode file (``scenekit.episodes.generate_episodes``,
+    the ``scenekit episodes`` command): ``default_rng(scene_sequence(seed, scene_id))``."""
+    return np.random.default_rng(scene_sequence(seed, scene_id))
+
+
+def dataset_split_rng(seed: int) -> np.random.Generator:
+    """The generator that draws a dataset card's splits (``scenekit.procgen.dataset_card.partition``)."""
+    return np.random.default_rng(seed)

@@ -51,8 +51,8 @@ def checked_keys(values: object, cls: type, error: type[Exception], where: str |
     return dict(values)
 
 
-def check_int(owner: str, name: str, value: object, low: int, high: int, error: type[Exception]) -> int:
-    """``int(value)`` if ``value`` is an integer (not a bool) in ``[low, high]``.
+def check_int(owner: str, name: str, value: object, low: int, high: int | float, error: type[Exception]) -> int:
+    """``int(value)`` if ``value`` is an integer (not a bool) in ``[low, high]`` (``high = math.inf``: no bound).
 
     Raises ``error("OWNER.NAME: expected an int in [LOW, HIGH], got VALUE")`` otherwise.
     """

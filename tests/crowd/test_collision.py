@@ -85,7 +85,7 @@ def test_fcl_bodies_are_allocated_once_per_episode():
     ({"agent_radius": -0.1}, "agent_radius"),
     ({"collision_distance": float("inf")}, "collision_distance"),
     ({"agent_height": "tall"}, "agent_height"),
-    ({"backend": "bullet"}, "analytic, fcl"),
+    ({"backend": "bullet"}, r"PedestrianCollisions.backend: expected one of \['analytic', 'fcl'\], got 'bullet'"),
 ])
 def test_bad_settings_raise(kwargs, message):
     with pytest.raises(CrowdError, match=message):

@@ -6,8 +6,9 @@ import pytest
 import trimesh
 
 from crowd import Crowd, CrowdError, CrowdSettings
-from scenekit.actors import ActorSet
+from scenekit.render.actors import ActorSet
 from scenekit.navmesh import build_navmesh
+from scenekit.robot import LOCOBOT, RobotError, RobotSpec
 from scenekit.scene import Scene
 
 START = np.array([2.0, 2.0, 0.0])  # agent start in the 8 x 8 room, meters
@@ -119,7 +120,8 @@ def test_settings_defaults_are_the_papers():
     s = CrowdSettings()
     assert (s.min_endpoint_distance, s.relax_factor, s.min_start_clearance) == (3.0, 0.95, 0.5)
     assert (s.speed_factor_min, s.speed_factor_max, s.max_tries) == (0.9, 1.0, 200)
-    assert (s.human_height, s.human_radius, s.collision_radius) == (1.7, 0.25, 0.12)
+    assert (s.human_height, s.human_radius, s.collision_distance) == (1.7, 0.25, 0.3)
+    assert s.collision_distance - LOCOBOT.radius == 0.12  # the pedestrian body the rule implies
     assert CrowdSettings.from_dict(s.to_dict()) == s
 
 
@@ -131,10 +133,11 @@ def test_settings_defaults_are_the_papers():
     ({"max_tries": 0}, "max_tries"),
     ({"max_tries": 2.5}, "max_tries"),
     ({"human_height": float("nan")}, "human_height"),
-    ({"collision_radius": True}, "collision_radius"),
+    ({"collision_distance": True}, r"CrowdSettings.collision_distance: expected a number in \(0, 10\], got True"),
     ({"min_relaxed_distance": 4.0}, "min_relaxed_distance"),
-    ({"start_position": "middle"}, "endpoint, along_path"),
-    ({"actor_shape": "robot"}, "human, cylinder"),
+    ({"start_position": "middle"},
+     r"CrowdSettings.start_position: expected one of \['endpoint', 'along_path'\], got 'middle'"),
+    ({"actor_shape": "robot"}, r"CrowdSettings.actor_shape: expected one of \['human', 'cylinder'\], got 'robot'"),
 ])
 def test_bad_settings_raise_naming_the_field(values, message):
     with pytest.raises(CrowdError, match=message):
@@ -214,6 +217,21 @@ def test_any_count_works(room, count):
     assert distances.shape == (count,) and (nearest == math.inf) == (count == 0)
 
 
+def test_pedestrians_move_at_the_robots_speeds_and_collide_with_its_body(room):
+    slow, fast = Crowd(room, 4), Crowd(room, 4, RobotSpec(max_linear_speed=1.0, max_angular_speed=math.pi))
+    assert slow.robot is LOCOBOT
+    slow.reset(np.random.default_rng(5), START)
+    fast.reset(np.random.default_rng(5), START)
+    assert all(np.array_equal(a, b) for a, b in zip(slow.paths, fast.paths))
+    np.testing.assert_array_equal(slow.speed_factors, fast.speed_factors)
+    np.testing.assert_allclose(fast.cycle_periods, slow.cycle_periods / 2, rtol=1e-12)  # twice as fast
+    checker = slow.collision_checker()
+    assert (checker.agent_radius, checker.agent_height, checker.collision_distance) == (0.18, 0.8, 0.3)
+    wide = Crowd(room, 2, RobotSpec(radius=0.2, height=1.0)).collision_checker(backend="fcl")
+    assert (wide.agent_radius, wide.agent_height, wide.collision_distance, wide.count) == (0.2, 1.0, 0.3, 2)
+    assert wide.pedestrian_radius == pytest.approx(0.1)
+
+
 class CountingNavMesh:
     """A navmesh that counts its shortest_path calls (one per endpoint try that is planned)."""
 
@@ -276,8 +294,10 @@ def test_bad_inputs_raise_crowd_errors(room):
             crowd.step(dt)
     with pytest.raises(CrowdError, match="count"):
         Crowd(room, -1)
-    with pytest.raises(CrowdError, match="agent_max_linear"):
-        Crowd(room, 1, agent_max_linear=0.0)
+    with pytest.raises(CrowdError, match="Crowd robot must be a scenekit RobotSpec, got float"):
+        Crowd(room, 1, robot=0.5)
+    with pytest.raises(RobotError, match=r"RobotSpec.max_linear_speed: expected a number in \(0, 5\], got 0.0"):
+        Crowd(room, 1, robot=RobotSpec(max_linear_speed=0.0))
 
 
 # ------------------------------------------------------------------------------ motion
@@ -390,7 +410,7 @@ def test_actors_are_standing_humans_at_the_positions(room):
 
 
 def test_the_depth_sensor_sees_a_pedestrian(room):
-    from scenekit.depth import DepthSensor, DepthSensorSettings
+    from scenekit.render.depth import DepthSensor, DepthSensorSettings
 
     scene = boxes("room", [floor(8, 8, 4, 4), ((0.2, 5.0, 1.0), (4.0, 3.5, 0.5))])
     sensor = DepthSensor(scene, DepthSensorSettings(width=32, height=32, num_threads=1))

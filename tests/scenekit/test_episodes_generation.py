@@ -1,11 +1,14 @@
 """PointNav episode generation with Habitat's rules on a real navmesh."""
+import hashlib
+
 import numpy as np
 import pytest
 
 from scenekit.episodes import (
-    EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, scene_seed, validate_episode,
+    EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, validate_episode,
 )
 from scenekit.navmesh import build_navmesh
+from scenekit.seeding import episode_generation_rng, scene_sequence
 from tests.meshes import box, scene_of
 
 
@@ -42,10 +45,18 @@ def test_episodes_follow_habitat_rules(two_rooms):
     assert all(e.start_position[0] < 20 for e in eps)
 
 
+def test_episode_seed_recipe_is_fixed():
+    # (seed, first 8 bytes of sha256(scene id), little endian): the recipe episode files were drawn with
+    digest = int.from_bytes(hashlib.sha256(b"rooms.glb").digest()[:8], "little")
+    assert scene_sequence(7, "rooms.glb").entropy == np.random.SeedSequence([7, digest]).entropy
+    expected = np.random.default_rng(np.random.SeedSequence([7, digest])).random(4)
+    np.testing.assert_array_equal(episode_generation_rng(7, "rooms.glb").random(4), expected)
+
+
 def test_same_seed_same_episodes(two_rooms):
-    a = generate_episodes(two_rooms, "rooms.glb", 10, np.random.default_rng(scene_seed(7, "rooms.glb")))
-    b = generate_episodes(two_rooms, "rooms.glb", 10, np.random.default_rng(scene_seed(7, "rooms.glb")))
-    c = generate_episodes(two_rooms, "rooms.glb", 10, np.random.default_rng(scene_seed(8, "rooms.glb")))
+    a = generate_episodes(two_rooms, "rooms.glb", 10, episode_generation_rng(7, "rooms.glb"))
+    b = generate_episodes(two_rooms, "rooms.glb", 10, episode_generation_rng(7, "rooms.glb"))
+    c = generate_episodes(two_rooms, "rooms.glb", 10, episode_generation_rng(8, "rooms.glb"))
     assert a == b
     assert a != c
 

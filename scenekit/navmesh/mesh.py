@@ -34,12 +34,14 @@ from pathlib import Path
 import numpy as np
 import scipy.sparse
 
-from scenekit import pathfinding
-from scenekit.heightfield import (
-    NavMeshError, column_rank, drop_small_islands, erode_walkable, filter_walkable_spans, label_islands,
-    link_neighbors, rasterize_triangles,
+from scenekit.navmesh.geodesic import DistanceField
+from scenekit.navmesh.heightfield import (
+    column_rank, drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors,
+    rasterize_triangles,
 )
-from scenekit.settings import checked_keys
+from scenekit.navmesh.pathfinder import PathFinder
+from scenekit.robot import LOCOBOT, RobotSpec
+from scenekit.settings import check_real, checked_keys
 
 __all__ = ["NavMeshSettings", "NavMeshError", "Island", "LayerGrids", "NavMesh", "build_navmesh",
            "label_islands", "drop_small_islands"]
@@ -51,6 +53,10 @@ _RANGES = {
     "agent_height": (0.05, 5.0), "max_climb": (0.0, 5.0), "max_slope_deg": (0.0, 89.0),
     "min_island_area": (0.0, 1e6),
 }
+
+
+class NavMeshError(ValueError):
+    """A navmesh cannot be built, loaded or queried; the message names what and why."""
 
 
 @dataclass(frozen=True)
@@ -65,9 +71,10 @@ class NavMeshSettings:
         Vertical voxel step for merging spans and headroom, meters, 0.005..1
         (Habitat uses 0.2; a finer 0.05 resolves low ceilings and steps).
     agent_radius : float
-        Agent radius, meters, 0..5 (LoCoBot 0.18); navigable cells keep this far from walls and drops.
+        Agent radius, meters, 0..5 (default ``LOCOBOT.radius``, 0.18); navigable cells keep this
+        far from walls and drops.
     agent_height : float
-        Agent height, meters, 0.05..5 (LoCoBot 0.8); the headroom a cell needs.
+        Agent height, meters, 0.05..5 (default ``LOCOBOT.height``, 0.8); the headroom a cell needs.
     max_climb : float
         Highest step between neighbouring cells, meters, 0..5 (Habitat 0.2).
     max_slope_deg : float
@@ -78,20 +85,24 @@ class NavMeshSettings:
 
     cell_size: float = 0.05
     cell_height: float = 0.05
-    agent_radius: float = 0.18
-    agent_height: float = 0.8
+    agent_radius: float = LOCOBOT.radius
+    agent_height: float = LOCOBOT.height
     max_climb: float = 0.2
     max_slope_deg: float = 45.0
     min_island_area: float = 1.0
 
     def __post_init__(self):
         for name, (low, high) in _RANGES.items():
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise NavMeshError(f"NavMeshSettings.{name} must be a finite number, got {value!r}")
-            if not (low <= value <= high):
-                raise NavMeshError(f"NavMeshSettings.{name} must be in [{low:g}, {high:g}], got {value!r}")
-            object.__setattr__(self, name, float(value))
+            value = check_real("NavMeshSettings", name, getattr(self, name), low, high, NavMeshError)
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def for_robot(cls, robot: RobotSpec, **fields) -> NavMeshSettings:
+        """Settings for ``robot``: its radius and height as ``agent_radius`` / ``agent_height``
+        (meters), the other fields from ``fields`` or their defaults."""
+        if not isinstance(robot, RobotSpec):
+            raise NavMeshError(f"NavMeshSettings.for_robot: expected a RobotSpec, got {type(robot).__name__}")
+        return cls(agent_radius=robot.radius, agent_height=robot.height, **fields)
 
     @classmethod
     def from_dict(cls, d: dict) -> "NavMeshSettings":
@@ -277,7 +288,7 @@ class NavMesh:
         layers = int(self.cell_layer.max()) + 1
         self.cell_index = np.full((layers, ny, nx), -1, dtype=np.int32)
         self.cell_index[self.cell_layer, self.cell_j, self.cell_i] = np.arange(len(column))
-        self._finder = pathfinding.PathFinder(self.cell_index, self.links, self.cell_i + 0.5, self.cell_j + 0.5,
+        self._finder = PathFinder(self.cell_index, self.links, self.cell_i + 0.5, self.cell_j + 0.5,
                                               self.cell_z, self.cell_size, self.cell_island)
         self.islands = self._island_table()
         self.stats = dict(stats)
@@ -420,7 +431,7 @@ class NavMesh:
         Like Habitat, the length of the string-pulled path (:meth:`shortest_path`),
         but measured along the floor: on flat floors the polyline's length, over
         hills and stairs including the climb (and the graph path it was pulled from
-        when that is shorter, ``pathfinding.PathFinder.length``). Symmetric in ``a``
+        when that is shorter, ``pathfinder.PathFinder.length``). Symmetric in ``a``
         and ``b``. inf when either point is not navigable or they lie on different
         islands. For many queries to one goal use :meth:`distance_field`.
         """
@@ -434,7 +445,7 @@ class NavMesh:
         """(k, 3) float64 string-pulled path from ``a`` to ``b`` (both projected onto the floor).
 
         Inner vertices are the bends round obstacles (cell corners or centers, see
-        ``scenekit.pathfinding``); every segment is verified to stay on navigable
+        ``scenekit.navmesh.pathfinder``); every segment is verified to stay on navigable
         cells. ``shortest_path(b, a)`` is this path reversed.
 
         Raises
@@ -453,11 +464,11 @@ class NavMesh:
                                f"to {b.tolist()} (island {self.cell_island[cb]}): different islands")
         return self._path(a, ca, b, cb)
 
-    def distance_field(self, goal) -> pathfinding.DistanceField:
+    def distance_field(self, goal) -> DistanceField:
         """Geodesic distance to ``goal`` over its island, for cheap per-step lookups.
 
         Dijkstra on the coarse graph from the goal point, interpolated to the cells
-        (``scenekit.pathfinding``; within 2 % of the true geodesic in the tests' layouts).
+        (``scenekit.navmesh.pathfinder``; within 2 % of the true geodesic in the tests' layouts).
 
         Raises
         ------
@@ -469,7 +480,7 @@ class NavMesh:
         if cell < 0:
             raise NavMeshError(f"distance_field: goal {goal.tolist()} is not navigable in {self.scene_name!r}")
         values = self._finder.field((goal[:2] - self.origin) / self.cell_size, cell)
-        return pathfinding.DistanceField(np.array([goal[0], goal[1], self.cell_z[cell]]), values, self.cell_index,
+        return DistanceField(np.array([goal[0], goal[1], self.cell_z[cell]]), values, self.cell_index,
                                          self._finder.padded_links, self._finder.padded_z, self.origin,
                                          self.cell_size, self.settings.z_tolerance)
 
@@ -538,7 +549,7 @@ class NavMesh:
     def graph(self) -> scipy.sparse.csr_matrix:
         """Stencil graph of the cells (``geodesic.stencil_graph``), built on first use.
 
-        Queries run on ``pathfinding.CoarseGraph`` and use this graph only for islands
+        Queries run on ``pathfinder.CoarseGraph`` and use this graph only for islands
         that one does not cover."""
         return self._finder.graph
 

@@ -13,8 +13,10 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from scenekit.navmesh import NavMesh, NavMeshError, NavMeshSettings, build_navmesh
+from scenekit.navmesh.mesh import NavMesh, NavMeshError, NavMeshSettings, build_navmesh
 from scenekit.scene import SUPPORTED_SUFFIXES, Scene, SceneError, load_scene
+
+__all__ = ["BuildResult", "build_navmeshes", "build_one", "ensure_navmesh", "find_meshes", "navmesh_base", "scene_name"]
 
 
 def scene_name(path: str | Path) -> str:

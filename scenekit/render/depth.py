@@ -29,7 +29,7 @@ Speed
 -----
 The ray directions in the camera frame are computed once; a frame costs one 3x3
 rotation of them, one ``cast_rays`` call (all frames of a batch in one call), one clip
-and the actor kernels (:mod:`scenekit.actors`).
+and the actor kernels (:mod:`scenekit.render.actors`).
 
 Threads
 -------
@@ -51,17 +51,20 @@ from typing import NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from scenekit.actors import (
-    ActorSet, DepthSensorError, checked_array, composite_general, composite_level, inverse_slopes,
-)
+from scenekit.render.actors import ActorSet, checked_array, composite_general, composite_level, inverse_slopes
+from scenekit.robot import LOCOBOT, RobotSpec
 from scenekit.scene import Scene
-from scenekit.settings import checked_keys
+from scenekit.settings import check_int, check_real, checked_keys
 
 __all__ = [
     "ActorSet", "CameraPose", "DepthSensor", "DepthSensorError", "DepthSensorSettings", "DepthSource",
 ]
 
 MAX_PIXELS_PER_SIDE = 4096
+
+
+class DepthSensorError(ValueError):
+    """Bad depth-sensor settings or inputs; the message says what was expected and what came."""
 
 
 @dataclass(frozen=True)
@@ -77,14 +80,16 @@ class DepthSensorSettings:
         Horizontal field of view, degrees, (0, 170]. Default 90 (Habitat). The
         vertical field of view follows from the aspect ratio (square pixels).
     sensor_height : float
-        Camera height above the agent's floor point, meters, (0, 5]. Default 0.88:
+        Camera height above the agent's floor point, meters, (0, 5]. Default
+        ``LOCOBOT.camera_height``, 0.88:
         the LoCoBot camera height of Habitat's PointNav challenge 2021 config (agent
         height 0.88 m, radius 0.18 m, depth sensor at [0, 0.88, 0] tilted -20 deg,
         the tilt the authors' camera shares). The paper's 0.8 m is the LoCoBot body
         height (navmesh clearance), not the camera's.
     pitch_deg : float
         Camera tilt about its right axis, degrees, [-89, 89]; negative looks down
-        (the authors: -20). 0 enables the per-column actor fast path.
+        (the authors: -20). Default ``LOCOBOT.camera_pitch_deg``, 0, which enables the
+        per-column actor fast path.
     min_depth, max_depth : float
         Clipping range, meters; 0 <= min_depth < max_depth <= 1000. Default 0-10
         (Habitat and the paper).
@@ -99,24 +104,20 @@ class DepthSensorSettings:
     width: int = 128
     height: int = 128
     hfov_deg: float = 90.0
-    sensor_height: float = 0.88
-    pitch_deg: float = 0.0
+    sensor_height: float = LOCOBOT.camera_height
+    pitch_deg: float = LOCOBOT.camera_pitch_deg
     min_depth: float = 0.0
     max_depth: float = 10.0
     num_threads: int = 0
     level_fast_path: bool = True
 
     def __post_init__(self):
-        for name in ("width", "height"):
-            value = getattr(self, name)
-            if not _is_int(value) or not 1 <= value <= MAX_PIXELS_PER_SIDE:
-                raise DepthSensorError(
-                    f"DepthSensorSettings.{name} must be an integer in 1..{MAX_PIXELS_PER_SIDE} pixels, "
-                    f"got {value!r}"
-                )
-        for name, low, high, unit, low_open in _RANGES:
-            _check_range(name, getattr(self, name), low, high, unit, low_open)
-            object.__setattr__(self, name, float(getattr(self, name)))
+        for name in ("width", "height"):  # pixels
+            check_int("DepthSensorSettings", name, getattr(self, name), 1, MAX_PIXELS_PER_SIDE, DepthSensorError)
+        for name, low, high, low_open in _RANGES:
+            value = check_real("DepthSensorSettings", name, getattr(self, name), low, high, DepthSensorError,
+                               low_open=low_open)
+            object.__setattr__(self, name, value)
         if not self.min_depth < self.max_depth:
             raise DepthSensorError(
                 "DepthSensorSettings: min_depth must be < max_depth, "
@@ -135,6 +136,14 @@ class DepthSensorSettings:
     def to_dict(self) -> dict:
         """The fields as a plain dict (``from_dict(to_dict())`` round-trips)."""
         return asdict(self)
+
+    @classmethod
+    def for_robot(cls, robot: RobotSpec, **fields) -> DepthSensorSettings:
+        """Settings for ``robot``'s camera mount: ``sensor_height = robot.camera_height`` (meters)
+        and ``pitch_deg = robot.camera_pitch_deg`` (degrees), the other fields from ``fields``."""
+        if not isinstance(robot, RobotSpec):
+            raise DepthSensorError(f"DepthSensorSettings.for_robot: expected a RobotSpec, got {type(robot).__name__}")
+        return cls(sensor_height=robot.camera_height, pitch_deg=robot.camera_pitch_deg, **fields)
 
     @property
     def focal_px(self) -> float:
@@ -188,13 +197,13 @@ class DepthSensorSettings:
             raise DepthSensorError(f"{path}: {exc}") from None
 
 
-#: Float fields: (name, low, high, unit, low end open).
+#: Float fields: (name, low, high, low end open); degrees for the angles, meters otherwise.
 _RANGES = (
-    ("hfov_deg", 0.0, 170.0, "degrees", True),
-    ("sensor_height", 0.0, 5.0, "meters", True),
-    ("pitch_deg", -89.0, 89.0, "degrees", False),
-    ("min_depth", 0.0, 1000.0, "meters", False),
-    ("max_depth", 0.0, 1000.0, "meters", True),
+    ("hfov_deg", 0.0, 170.0, True),
+    ("sensor_height", 0.0, 5.0, True),
+    ("pitch_deg", -89.0, 89.0, False),
+    ("min_depth", 0.0, 1000.0, False),
+    ("max_depth", 0.0, 1000.0, True),
 )
 
 #: Named settings for :meth:`DepthSensorSettings.preset` (field -> value overrides).
@@ -213,17 +222,6 @@ def _preset(name) -> dict:
 
 def _is_int(value) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_range(name, value, low, high, unit, low_open=False) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    ok = ok and math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise DepthSensorError(
-            f"DepthSensorSettings.{name} must be a number in {bracket}{low:g}, {high:g}] {unit}, "
-            f"got {value!r}"
-        )
 
 
 def checked_sensor_inputs(scene, settings) -> "DepthSensorSettings":

@@ -6,12 +6,13 @@ import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from scenekit.apartment_mesh import layout_boxes
+from scenekit.procgen.apartment_mesh import layout_boxes
 from scenekit.procgen import (STYLE_PRESETS, STYLES, ApartmentSettings, ProcgenError,
                               apartment_settings, generate_apartment, generate_dataset,
-                              layout_apartment, scene_seed, write_scene)
+                              layout_apartment, write_scene)
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import load_scene
+from scenekit.seeding import procgen_scene_seed
 
 LOCOBOT_RADIUS = 0.18
 LOCOBOT_HEIGHT = 0.8
@@ -369,16 +370,18 @@ def test_write_scene_rejects_other_formats(tmp_path):
 
 
 def test_scene_seed_is_deterministic_and_distinct():
-    seeds = [scene_seed(3, i) for i in range(50)]
-    assert seeds == [scene_seed(3, i) for i in range(50)]
+    seeds = [procgen_scene_seed(3, i) for i in range(50)]
+    assert seeds == [procgen_scene_seed(3, i) for i in range(50)]
     assert len(set(seeds)) == 50
-    assert scene_seed(4, 0) != scene_seed(3, 0)
+    assert procgen_scene_seed(4, 0) != procgen_scene_seed(3, 0)
+    # the recipe datasets were generated with: the first 64-bit word of SeedSequence([seed, index])
+    assert procgen_scene_seed(9, 1) == int(np.random.SeedSequence([9, 1]).generate_state(1, dtype=np.uint64)[0])
 
 
 def test_generate_dataset_writes_seeded_scenes_and_refuses_other_recipes(tmp_path):
     paths = generate_dataset("cad", 2, 9, tmp_path, progress=False)
     assert [p.name for p in paths] == ["apt_000.glb", "apt_001.glb"]
-    expected = generate_apartment("cad", scene_seed(9, 1))
+    expected = generate_apartment("cad", procgen_scene_seed(9, 1))
     loaded = load_scene(paths[1])
     assert loaded.triangle_count == expected.triangle_count
     np.testing.assert_allclose(loaded.bounds, expected.bounds, atol=1e-5)

@@ -4,7 +4,7 @@ import textwrap
 import numpy as np
 import pytest
 
-from scenekit.dataset_card import (CARDS_DIR, DatasetCard, DatasetCardError, card_from_dict,
+from scenekit.procgen.dataset_card import (CARDS_DIR, DatasetCard, DatasetCardError, card_from_dict,
                                    load_card, partition)
 from scenekit.scene import load_scene
 

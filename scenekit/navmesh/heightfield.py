@@ -6,7 +6,7 @@ square columns of side ``cell_size``; column ``(i, j)`` covers
 ``col = j * nx + i``. Heights are quantized to voxels of ``cell_height`` for span
 merging and clearance; the floor height of a walkable span is kept in meters.
 
-Stages, called in this order by ``scenekit.navmesh.build_navmesh``:
+Stages, called in this order by ``scenekit.navmesh.mesh.build_navmesh``:
 
 1. :func:`rasterize_triangles` - every triangle -> the columns it overlaps, with
    its height range there; fragments of one column that touch or overlap are
@@ -40,10 +40,6 @@ OVERLAP_EPS = 1e-4
 VERTICAL_AREA = 1e-6
 #: Triangle/column pairs handled per vectorized chunk (bounds memory to ~200 MB).
 CHUNK_PAIRS = 1_000_000
-
-
-class NavMeshError(ValueError):
-    """A navmesh cannot be built, loaded or queried; the message names what and why."""
 
 
 @dataclass(frozen=True)

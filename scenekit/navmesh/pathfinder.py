@@ -1,6 +1,6 @@
 """Navmesh queries on a coarse graph: distance fields and string-pulled shortest paths.
 
-Positions are in grid units as in ``scenekit.geodesic``; distances are meters.
+Positions are in grid units as in ``scenekit.navmesh.geodesic``; distances are meters.
 
 Coarse graph (:class:`CoarseGraph`): the grid is cut into blocks of ``K = BLOCK_CELLS``
 columns a side. Each connected piece of navmesh in a block (a floor and a bridge over
@@ -10,7 +10,7 @@ corner (``geodesic.corner_cells``) is a node too, since shortest paths bend ther
 Two nodes are joined when the straight segment between their cells stays on the
 navmesh (``geodesic.reach``, the exact test of the cell stencil graph): lattice nodes
 by stencil moves of up to ``COARSE_RADIUS`` blocks (48 directions, 0.76 % angular
-error as in ``scenekit.geodesic``), other nodes to any node within ``NEAR_RADIUS``
+error as in ``scenekit.navmesh.geodesic``), other nodes to any node within ``NEAR_RADIUS``
 blocks, corner nodes to corner nodes within ``CORNER_RADIUS`` blocks. Weights are
 3-D lengths. With about ``K ** 2`` times fewer nodes than cells, a Dijkstra over a
 whole island costs about a twentieth of the cell stencil graph's.
@@ -35,16 +35,16 @@ back to the cell stencil graph (``geodesic.stencil_graph``).
 from __future__ import annotations
 
 from collections import OrderedDict
-from math import floor, isfinite
 
 import numpy as np
 import scipy.sparse
 from scipy.sparse import csgraph
 
-from scenekit import geodesic
-from scenekit.heightfield import NavMeshError
+from scenekit.navmesh.geodesic import (
+    cached_move_chain, corner_cells, follow_chain, line_of_sight, predecessor_chain, reach, stencil_graph, stencil_moves, stencil_radius_for, string_pull, surface_length, tighten_corners, with_source_edges,
+)
 
-__all__ = ["BLOCK_CELLS", "COARSE_RADIUS", "CoarseGraph", "PathFinder", "DistanceField"]
+__all__ = ["BLOCK_CELLS", "COARSE_RADIUS", "CoarseGraph", "PathFinder"]
 
 #: Block side of the coarse graph, cells (4: 0.2 m at Habitat's 5 cm cells).
 BLOCK_CELLS = 4
@@ -127,7 +127,7 @@ class CoarseGraph:
         head = np.ones(n, dtype=bool)
         head[1:] = piece[order][1:] != piece[order][:-1]
         reps = order[head]
-        corner = geodesic.corner_cells(padded_links)
+        corner = corner_cells(padded_links)
         nodes = np.union1d(reps, np.flatnonzero(corner))
         nodes = nodes[np.lexsort((nodes, cell_block[nodes]))]
         m = self.m = len(nodes)
@@ -174,7 +174,7 @@ class CoarseGraph:
                 w = (ox / k if a else 1 - ox / k) * (oy / k if b else 1 - oy / k)
                 if w == 0 or len(cells) == 0:
                     continue
-                node = self.node_at[geodesic.follow_chain(self._links, cells, geodesic._chain(a * k - ox, b * k - oy))]
+                node = self.node_at[follow_chain(self._links, cells, cached_move_chain(a * k - ox, b * k - oy))]
                 ok[cells] &= node >= 0
                 nodes[cells, c] = node
                 weights[cells, c] = w
@@ -197,7 +197,7 @@ class CoarseGraph:
                 dst.append(node)
         src, dst = np.concatenate(src), np.concatenate(dst)
         cell = self.nodes[dst]
-        clear = geodesic.reach(self._links, src, self._i[cell] - self._i[src], self._j[cell] - self._j[src]) == cell
+        clear = reach(self._links, src, self._i[cell] - self._i[src], self._j[cell] - self._j[src]) == cell
         src, dst = src[clear], dst[clear]
         order = np.lexsort((dst, src))
         self._att_cell, self._att_node = src[order], dst[order]
@@ -213,8 +213,8 @@ class CoarseGraph:
         self._att_to[rank, column] = self._att_node
         self._att_leg[rank, column] = self._att_w
         # their straight moves to the 16 cells around (unit, diagonal and knight moves), for relaxation
-        moves = geodesic.stencil_moves(2)
-        dst = np.stack([geodesic.follow_chain(self._links, others, geodesic._chain(a, b))
+        moves = stencil_moves(2)
+        dst = np.stack([follow_chain(self._links, others, cached_move_chain(a, b))
                         for a, b in moves + [(-a, -b) for a, b in moves]])
         self._relax_cells = others
         self._relax_to = np.where(dst >= 0, dst, len(self._z))
@@ -228,13 +228,13 @@ class CoarseGraph:
         ni, nj = self._i[self.nodes], self._j[self.nodes]
         lattice = self._lattice
         rows, cols, odd_rows, odd_cols = [], [], [], []
-        for a, b in geodesic.stencil_moves(r):
+        for a, b in stencil_moves(r):
             q = np.flatnonzero(lattice)
             own, node = self._nodes_in(nbi[q] + a, nbj[q] + b)
             q = q[own]
             keep = lattice[node]
             q, node = q[keep], node[keep]
-            hit = geodesic.follow_chain(self._links, self.nodes[q], geodesic._chain(a * k, b * k)) == self.nodes[node]
+            hit = follow_chain(self._links, self.nodes[q], cached_move_chain(a * k, b * k)) == self.nodes[node]
             rows.append(q[hit])
             cols.append(node[hit])
         reach_out = max(NEAR_RADIUS, CORNER_RADIUS)
@@ -255,7 +255,7 @@ class CoarseGraph:
                 odd_rows.append(q[keep])
                 odd_cols.append(node[keep])
         q, node = np.concatenate(odd_rows), np.concatenate(odd_cols)
-        hit = geodesic.reach(self._links, self.nodes[q], ni[node] - ni[q], nj[node] - nj[q]) == self.nodes[node]
+        hit = reach(self._links, self.nodes[q], ni[node] - ni[q], nj[node] - nj[q]) == self.nodes[node]
         rows, cols = np.concatenate(rows + [q[hit]]), np.concatenate(cols + [node[hit]])
         w = self._length(self.nodes[rows], self.nodes[cols])
         graph = scipy.sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([rows, cols]), np.concatenate([cols, rows]))),
@@ -364,13 +364,13 @@ class PathFinder:
         """The (n + 1)-node cell stencil graph (``geodesic.stencil_graph``), built on first use."""
         if self._graph is None:
             u, v = self.cell_uv.T
-            self._graph = geodesic.stencil_graph(self.padded_links, u, v, self.cell_z, self.cell_size, self.radius)
+            self._graph = stencil_graph(self.padded_links, u, v, self.cell_z, self.cell_size, self.radius)
         return self._graph
 
     @property
     def radius(self) -> int:
         """Stencil radius of the cell graph (``geodesic.stencil_radius_for`` the cell count)."""
-        return geodesic.stencil_radius_for(len(self.cell_z))
+        return stencil_radius_for(len(self.cell_z))
 
     @property
     def coarse(self) -> CoarseGraph:
@@ -381,7 +381,7 @@ class PathFinder:
         return self._coarse
 
     def _clear_from(self, uv: np.ndarray, cell: int, cells: np.ndarray) -> np.ndarray:
-        return geodesic.line_of_sight(self.cell_index, self.padded_links, self.padded_z, np.repeat(uv[None], len(cells), 0),
+        return line_of_sight(self.cell_index, self.padded_links, self.padded_z, np.repeat(uv[None], len(cells), 0),
                                       np.full(len(cells), cell), self.cell_uv[cells], cells)
 
     def _legs(self, uv: np.ndarray, cell: int, cells: np.ndarray) -> np.ndarray:
@@ -431,29 +431,29 @@ class PathFinder:
         if not _ordered(uv_a, cell_a, uv_b, cell_b):
             uv_a, cell_a, uv_b, cell_b = uv_b, cell_b, uv_a, cell_a
         uv, cells, graph_length = self._route(uv_a, cell_a, uv_b, cell_b)
-        pulled = geodesic.surface_length(self.cell_index, self.padded_links, self.padded_z, uv, cells, self.cell_size)
+        pulled = surface_length(self.cell_index, self.padded_links, self.padded_z, uv, cells, self.cell_size)
         return min(pulled, graph_length)
 
     def _route(self, uv_a, cell_a, uv_b, cell_b):
         """(uv, cells, graph path length) of the path from a to b: pulled from a, Dijkstra rooted at b."""
         ends = (uv_a[None], np.array([cell_a]), uv_b[None], np.array([cell_b]))
-        if geodesic.line_of_sight(self.cell_index, self.padded_links, self.padded_z, *ends)[0]:
+        if line_of_sight(self.cell_index, self.padded_links, self.padded_z, *ends)[0]:
             return np.stack([uv_a, uv_b]), np.array([cell_a, cell_b]), np.inf
         found = None
         if self.coarse.island_ok[self.cell_island[cell_b]]:
             found = self._coarse_chain(cell_a, cell_b)
         if found is None:
             dist, pred = self._tree(cell_b, coarse=False)
-            chain, length = geodesic.predecessor_chain(pred, cell_a, -1), dist[cell_a]
+            chain, length = predecessor_chain(pred, cell_a, -1), dist[cell_a]
         else:
             chain, length = found
         cells = np.concatenate([[cell_a], chain, [cell_b]])
         uv = self.cell_uv[cells].copy()
         uv[0], uv[-1] = uv_a, uv_b
         length += np.hypot(*(uv[[1, -2]] - uv[[0, -1]]).T).sum() * self.cell_size
-        kept = geodesic.string_pull(self.cell_index, self.padded_links, self.padded_z, uv, cells,
+        kept = string_pull(self.cell_index, self.padded_links, self.padded_z, uv, cells,
                                     self.coarse.corner_cell[cells])
-        tight = geodesic.tighten_corners(self.cell_index, self.padded_links, self.padded_z, uv[kept], cells[kept])
+        tight = tighten_corners(self.cell_index, self.padded_links, self.padded_z, uv[kept], cells[kept])
         return tight, cells[kept], float(length)
 
     def _coarse_chain(self, cell_a: int, cell_b: int):
@@ -490,103 +490,8 @@ class PathFinder:
     def _stencil_field(self, goal_uv: np.ndarray, goal_cell: int) -> np.ndarray:
         """The cell stencil graph's field: the goal point joins its cell and the 8 around it."""
         one = np.array([goal_cell])
-        around = [geodesic.follow_chain(self.padded_links, one, [(d, (d + 1) % 4)]) for d in range(4)]
+        around = [follow_chain(self.padded_links, one, [(d, (d + 1) % 4)]) for d in range(4)]
         near = np.concatenate([one, self.padded_links[goal_cell], *around])
         near = np.unique(near[near >= 0])
-        graph = geodesic.with_source_edges(self.graph, near, self._legs(goal_uv, goal_cell, near))
+        graph = with_source_edges(self.graph, near, self._legs(goal_uv, goal_cell, near))
         return csgraph.dijkstra(graph, directed=True, indices=graph.shape[0] - 1)[:-1]
-
-
-class DistanceField:
-    """Geodesic distance to one goal over the goal's island, precomputed on cells.
-
-    Built by ``NavMesh.distance_field(goal)``; ``distance(p)`` is an O(1) lookup.
-
-    Attributes
-    ----------
-    goal : (3,) float64
-        The goal on the floor, meters, world frame.
-    values : (n,) float64
-        Distance from each navmesh cell center to the goal, meters; inf off the
-        goal's island.
-    """
-
-    def __init__(self, goal, values, cell_index, padded_links, padded_z, origin, cell_size, z_tolerance):
-        self.goal = np.asarray(goal, dtype=np.float64)
-        self.values = values
-        self._padded_values = np.append(values, np.inf)
-        self._cell_index = cell_index
-        self._links = padded_links
-        self._z = padded_z
-        self._x0, self._y0 = float(origin[0]), float(origin[1])
-        self._cs = float(cell_size)
-        self._tol = float(z_tolerance)
-        self._layers, self._ny, self._nx = cell_index.shape
-
-    def distance(self, p):
-        """Geodesic distance from ``p`` to the goal, meters.
-
-        Parameters
-        ----------
-        p : (3,) or (n, 3) float
-            Points on the floor (z = floor height within ``max_climb``), meters.
-
-        Returns
-        -------
-        float or (n,) float64
-            Bilinear interpolation between the 4 nearest linked cell centers; inf
-            where ``p`` is not navigable or on another island.
-        """
-        p = np.asarray(p, dtype=np.float64)
-        if p.shape == (3,):
-            x, y, z = float(p[0]), float(p[1]), float(p[2])
-            if not (isfinite(x) and isfinite(y) and isfinite(z)):
-                raise NavMeshError(f"distance: point must be finite, got {p.tolist()}")
-            return self._distance_one(x, y, z)
-        if p.ndim != 2 or p.shape[1] != 3:
-            raise NavMeshError(f"distance: points must have shape (3,) or (n, 3), got {p.shape}")
-        if not np.isfinite(p).all():
-            raise NavMeshError(f"distance: points must be finite, got {p[~np.isfinite(p).all(axis=1)][0].tolist()}")
-        return self._distance_many(p)
-
-    def _distance_one(self, x: float, y: float, z: float) -> float:
-        u = (x - self._x0) / self._cs
-        v = (y - self._y0) / self._cs
-        i, j = floor(u), floor(v)
-        if not (0 <= i < self._nx and 0 <= j < self._ny):
-            return float("inf")
-        cell, gap = -1, self._tol
-        for layer in range(self._layers):
-            c = int(self._cell_index[layer, j, i])
-            if c >= 0:
-                g = abs(self._z[c] - z)
-                if g <= gap:
-                    cell, gap = c, g
-        if cell < 0:
-            return float("inf")
-        fx, fy = u - i - 0.5, v - j - 0.5
-        dx, dy = (0 if fx >= 0 else 2), (1 if fy >= 0 else 3)
-        wx, wy = abs(fx), abs(fy)
-        links, values = self._links, self._padded_values
-        cx, cy = links[cell, dx], links[cell, dy]
-        cxy = links[cx, dy] if cx >= 0 else links[cy, dx]
-        total = weight = 0.0
-        for c, w in ((cell, (1 - wx) * (1 - wy)), (cx, wx * (1 - wy)), (cy, (1 - wx) * wy), (cxy, wx * wy)):
-            d = values[c]
-            if c >= 0 and d < np.inf:
-                total += w * d
-                weight += w
-        return total / weight if weight > 0 else float("inf")
-
-    def _distance_many(self, p: np.ndarray) -> np.ndarray:
-        u = (p[:, 0] - self._x0) / self._cs
-        v = (p[:, 1] - self._y0) / self._cs
-        i, j = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
-        inside = (i >= 0) & (i < self._nx) & (j >= 0) & (j < self._ny)
-        cand = self._cell_index[:, np.clip(j, 0, self._ny - 1), np.clip(i, 0, self._nx - 1)]
-        gap = np.abs(self._z[cand] - p[:, 2])
-        gap = np.where(np.isnan(gap) | (gap > self._tol), np.inf, gap)
-        best = np.argmin(gap, axis=0)
-        cell = cand[best, np.arange(len(p))]
-        cell = np.where(inside & np.isfinite(gap.min(axis=0)), cell, -1)
-        return geodesic.bilinear(self._links, self._padded_values, cell, np.stack([u, v], axis=1))

@@ -1,7 +1,7 @@
-"""Geodesic building blocks on a navmesh's cells: stencils, straight moves, line of sight, string pulling.
+"""Geodesics on a navmesh's cells: stencils, straight moves, line of sight, string pulling, distance fields.
 
 A navmesh cell is a navigable span of one grid column (``scenekit.navmesh``); cells
-are linked to 4-neighbour cells (``links``, see ``scenekit.heightfield.DIRECTIONS``).
+are linked to 4-neighbour cells (``links``, see ``scenekit.navmesh.heightfield.DIRECTIONS``).
 Positions here are in grid units ``(u, v) = ((x - x0) / cs, (y - y0) / cs)``: cell
 ``(i, j)`` covers ``[i, i+1) x [j, j+1)`` and its center is ``(i + 0.5, j + 0.5)``.
 
@@ -16,7 +16,7 @@ by at most ``1 / cos(delta / 2) - 1`` for the widest angle ``delta`` between
 neighbouring stencil directions: 0.76 % for radius 4 (32-neighbour radius 3: 1.3 %,
 16-neighbour radius 2: 2.7 %). Navmeshes too big for ``MAX_GRAPH_EDGES`` with
 radius 4 (over 1.25 M cells) get radius 3 or 2 (:func:`stencil_radius_for`).
-``scenekit.pathfinding`` runs its queries on a coarser graph built from the same
+``scenekit.navmesh.pathfinder`` runs its queries on a coarser graph built from the same
 straight moves and keeps this one as a fallback.
 
 Line of sight (:func:`line_of_sight`) samples a segment under a cell apart and
@@ -30,19 +30,24 @@ keeps whole cells, so obstacles are in effect inflated by
 ``ceil(radius / cell_size) * cell_size`` instead of the radius (0.2 m for 0.18 m): a
 path turning by an angle ``a`` round obstacles is about ``0.02 * a`` meters too long
 (0.5 % in the wall-end layout of the tests).
+
+Distance fields (:class:`DistanceField`): the geodesic distance from every cell center
+to one goal (computed by ``scenekit.navmesh.pathfinder.PathFinder.field``), looked up
+per point by :func:`bilinear` interpolation; ``NavMesh.distance_field(goal)`` builds one.
 """
 from __future__ import annotations
 
 from functools import lru_cache
+from math import floor, isfinite
 
 import numpy as np
 import scipy.sparse
 
-from scenekit.heightfield import DIRECTIONS
+from scenekit.navmesh.heightfield import DIRECTIONS
 
 __all__ = ["STENCIL_RADIUS", "MAX_GRAPH_EDGES", "stencil_radius_for", "stencil_moves", "move_chain",
-           "follow_chain", "reach", "corner_cells", "stencil_graph", "with_source_edges", "line_of_sight",
-           "surface_length", "bilinear", "predecessor_chain", "string_pull", "tighten_corners"]
+           "cached_move_chain", "follow_chain", "reach", "corner_cells", "stencil_graph", "with_source_edges", "line_of_sight",
+           "surface_length", "bilinear", "predecessor_chain", "string_pull", "tighten_corners", "DistanceField"]
 
 #: Largest |a|, |b| of a stencil move (cells); see the module docstring for the error.
 STENCIL_RADIUS = 4
@@ -120,7 +125,9 @@ def follow_chain(padded_links: np.ndarray, cells: np.ndarray, chain) -> np.ndarr
 
 
 @lru_cache(maxsize=4096)
-def _chain(a: int, b: int) -> tuple[tuple[int, ...], ...]:
+def cached_move_chain(a: int, b: int) -> tuple[tuple[int, ...], ...]:
+    """:func:`move_chain` ``(a, b)`` as a tuple, memoized (4096 moves): for callers that follow
+    the same few moves over and over (``scenekit.navmesh.pathfinder``'s coarse graph)."""
     return tuple(move_chain(a, b))
 
 
@@ -504,3 +511,106 @@ def tighten_corners(cell_index: np.ndarray, padded_links: np.ndarray, padded_z: 
             if move.any():
                 stale[3 - parity] = True
     return uv
+
+
+def _query_error(message: str) -> ValueError:
+    """A ``NavMeshError`` for a bad query point. Imported on use: the navmesh module
+    (``scenekit.navmesh.mesh``, where the error lives) imports this one."""
+    from scenekit.navmesh.mesh import NavMeshError
+
+    return NavMeshError(message)
+
+
+class DistanceField:
+    """Geodesic distance to one goal over the goal's island, precomputed on cells.
+
+    Built by ``NavMesh.distance_field(goal)``; ``distance(p)`` is an O(1) lookup.
+
+    Attributes
+    ----------
+    goal : (3,) float64
+        The goal on the floor, meters, world frame.
+    values : (n,) float64
+        Distance from each navmesh cell center to the goal, meters; inf off the
+        goal's island.
+    """
+
+    def __init__(self, goal, values, cell_index, padded_links, padded_z, origin, cell_size, z_tolerance):
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self.values = values
+        self._padded_values = np.append(values, np.inf)
+        self._cell_index = cell_index
+        self._links = padded_links
+        self._z = padded_z
+        self._x0, self._y0 = float(origin[0]), float(origin[1])
+        self._cs = float(cell_size)
+        self._tol = float(z_tolerance)
+        self._layers, self._ny, self._nx = cell_index.shape
+
+    def distance(self, p):
+        """Geodesic distance from ``p`` to the goal, meters.
+
+        Parameters
+        ----------
+        p : (3,) or (n, 3) float
+            Points on the floor (z = floor height within ``max_climb``), meters.
+
+        Returns
+        -------
+        float or (n,) float64
+            Bilinear interpolation between the 4 nearest linked cell centers; inf
+            where ``p`` is not navigable or on another island.
+        """
+        p = np.asarray(p, dtype=np.float64)
+        if p.shape == (3,):
+            x, y, z = float(p[0]), float(p[1]), float(p[2])
+            if not (isfinite(x) and isfinite(y) and isfinite(z)):
+                raise _query_error(f"distance: point must be finite, got {p.tolist()}")
+            return self._distance_one(x, y, z)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise _query_error(f"distance: points must have shape (3,) or (n, 3), got {p.shape}")
+        if not np.isfinite(p).all():
+            raise _query_error(f"distance: points must be finite, got {p[~np.isfinite(p).all(axis=1)][0].tolist()}")
+        return self._distance_many(p)
+
+    def _distance_one(self, x: float, y: float, z: float) -> float:
+        u = (x - self._x0) / self._cs
+        v = (y - self._y0) / self._cs
+        i, j = floor(u), floor(v)
+        if not (0 <= i < self._nx and 0 <= j < self._ny):
+            return float("inf")
+        cell, gap = -1, self._tol
+        for layer in range(self._layers):
+            c = int(self._cell_index[layer, j, i])
+            if c >= 0:
+                g = abs(self._z[c] - z)
+                if g <= gap:
+                    cell, gap = c, g
+        if cell < 0:
+            return float("inf")
+        fx, fy = u - i - 0.5, v - j - 0.5
+        dx, dy = (0 if fx >= 0 else 2), (1 if fy >= 0 else 3)
+        wx, wy = abs(fx), abs(fy)
+        links, values = self._links, self._padded_values
+        cx, cy = links[cell, dx], links[cell, dy]
+        cxy = links[cx, dy] if cx >= 0 else links[cy, dx]
+        total = weight = 0.0
+        for c, w in ((cell, (1 - wx) * (1 - wy)), (cx, wx * (1 - wy)), (cy, (1 - wx) * wy), (cxy, wx * wy)):
+            d = values[c]
+            if c >= 0 and d < np.inf:
+                total += w * d
+                weight += w
+        return total / weight if weight > 0 else float("inf")
+
+    def _distance_many(self, p: np.ndarray) -> np.ndarray:
+        u = (p[:, 0] - self._x0) / self._cs
+        v = (p[:, 1] - self._y0) / self._cs
+        i, j = np.floor(u).astype(np.int64), np.floor(v).astype(np.int64)
+        inside = (i >= 0) & (i < self._nx) & (j >= 0) & (j < self._ny)
+        cand = self._cell_index[:, np.clip(j, 0, self._ny - 1), np.clip(i, 0, self._nx - 1)]
+        gap = np.abs(self._z[cand] - p[:, 2])
+        gap = np.where(np.isnan(gap) | (gap > self._tol), np.inf, gap)
+        best = np.argmin(gap, axis=0)
+        cell = cand[best, np.arange(len(p))]
+        cell = np.where(inside & np.isfinite(gap.min(axis=0)), cell, -1)
+        return bilinear(self._links, self._padded_values, cell, np.stack([u, v], axis=1))

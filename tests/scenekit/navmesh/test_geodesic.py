@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scenekit import geodesic
+from scenekit.navmesh import geodesic
 from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh
 from tests.meshes import box, quad, scene_of
 

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from scenekit.actors import ActorSet, composite_general, composite_level
-from scenekit.depth import CameraPose, DepthSensor, DepthSensorError, DepthSensorSettings, DepthSource
+from scenekit.render.actors import ActorSet, composite_general, composite_level
+from scenekit.render.depth import CameraPose, DepthSensor, DepthSensorError, DepthSensorSettings, DepthSource
 from scenekit.scene import Scene, load_scene
 
 # ----------------------------------------------------------------------------- helpers
@@ -368,7 +368,7 @@ def test_level_kernel_culling_keeps_cylinders_at_the_view_edge():
 def test_level_kernel_candidate_rows_cover_every_hit():
     """The row pruning against the plain per-pixel test over all rows, actors above, below and
     around the camera height (caps seen from above and below), on a 127-row image (a level row)."""
-    import scenekit.actors as kernels
+    import scenekit.render.actors as kernels
 
     rng = np.random.default_rng(11)
     settings = DepthSensorSettings(width=64, height=127)

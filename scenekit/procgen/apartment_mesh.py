@@ -3,7 +3,7 @@
 World frame, meters, z up. The mesh is made of axis-aligned rectangles: the floor
 (+z, z = 0) and ceiling (-z) sheets over the whole footprint, then the outward
 faces of boxes - walls split at their door gaps, lintels above doors, furniture.
-Each rectangle is cut into a grid of cells (:mod:`scenekit.tessellate`); scan-style
+Each rectangle is cut into a grid of cells (:mod:`scenekit.procgen.tessellate`); scan-style
 holes drop wall and ceiling triangles; scan noise moves vertices along their
 faces' normals. Stages, in the order :func:`surface_mesh` calls them:
 ``tessellate -> cut_holes -> weld -> add_noise``.
@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenekit.floorplan import FloorPlan
-from scenekit.furnish import Piece
-from scenekit.tessellate import (ALL_FACES, FACE_BITS, NO_BOTTOM, box_faces, grid_counts,
+from scenekit.procgen.floorplan import FloorPlan
+from scenekit.procgen.furnish import Piece
+from scenekit.procgen.tessellate import (ALL_FACES, FACE_BITS, NO_BOTTOM, box_faces, grid_counts,
                                  tessellate, weld)
 
 #: Surface kinds of the triangles, in code order (``Scene.stats["kind_counts"]`` keys).
@@ -121,7 +121,7 @@ def layout_boxes(layout: ApartmentLayout) -> tuple[np.ndarray, np.ndarray, np.nd
     boxes : (k, 2, 3) float64
         Min and max corners, meters.
     masks : (k,) int
-        Faces to emit (:data:`scenekit.tessellate.FACE_BITS`): no bottoms on the floor.
+        Faces to emit (:data:`scenekit.procgen.tessellate.FACE_BITS`): no bottoms on the floor.
     kind : (k,) int64
         WALL, FURNITURE or CLUTTER.
     """

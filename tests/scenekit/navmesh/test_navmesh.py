@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from scenekit import load_scene
-from scenekit.heightfield import (
+from scenekit.navmesh.heightfield import (
     drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors, rasterize_triangles,
 )
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh

@@ -3,7 +3,7 @@
 Pedestrians (crowd) and pushed objects (InteractiveNav) move every step, so they are
 not part of the static ray-casting scene. Each step the caller builds an
 :class:`ActorSet` from the current poses and passes it to
-:meth:`scenekit.depth.DepthSensor.render`; the sensor intersects the camera rays with
+:meth:`scenekit.render.depth.DepthSensor.render`; the sensor intersects the camera rays with
 the actors analytically and keeps, per pixel, the nearest of scene and actor hits.
 
 Shapes (world frame: right-handed, z up, meters, radians)
@@ -25,7 +25,7 @@ the largest of its entry parameters and leaves at the smallest exit parameter; i
 when entry <= exit and entry > 0. A camera *inside* an actor does not see that actor
 (its surfaces are seen from behind), like back-face culling in a rasterizer.
 
-The intersection kernels live here; :class:`~scenekit.depth.DepthSensor` calls them.
+The intersection kernels live here; :class:`~scenekit.render.depth.DepthSensor` calls them.
 """
 from __future__ import annotations
 
@@ -54,8 +54,12 @@ _TINY = 1e-12  # replaces a zero direction component in the slab method
 _EPS_T = 1e-9  # an entry must be this far in front of the camera, meters
 
 
-class DepthSensorError(ValueError):
-    """Bad depth-sensor settings or inputs; the message says what was expected and what came."""
+def _input_error(message: str) -> ValueError:
+    """A :class:`~scenekit.render.depth.DepthSensorError` (the actors are the sensor's input).
+    Imported on use: ``scenekit.render.depth`` imports this module."""
+    from scenekit.render.depth import DepthSensorError
+
+    return DepthSensorError(message)
 
 
 def checked_array(value, name: str, shape: tuple) -> np.ndarray:
@@ -63,11 +67,11 @@ def checked_array(value, name: str, shape: tuple) -> np.ndarray:
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
-        raise DepthSensorError(f"{name} must be numeric with shape {_fmt(shape)}, got {value!r}") from None
+        raise _input_error(f"{name} must be numeric with shape {_fmt(shape)}, got {value!r}") from None
     if arr.ndim != len(shape) or any(s != -1 and s != a for s, a in zip(shape, arr.shape)):
-        raise DepthSensorError(f"{name} must have shape {_fmt(shape)}, got {arr.shape}")
+        raise _input_error(f"{name} must have shape {_fmt(shape)}, got {arr.shape}")
     if not np.isfinite(arr).all():
-        raise DepthSensorError(f"{name} must be finite, got NaN or infinite values")
+        raise _input_error(f"{name} must be finite, got NaN or infinite values")
     return arr
 
 
@@ -134,7 +138,7 @@ class ActorSet:
         field("box_yaw", (k,))
         for name in ("cylinder_height", "cylinder_radius", "box_half_extents"):
             if (getattr(self, name) <= 0).any():
-                raise DepthSensorError(f"ActorSet.{name} must be > 0, got {getattr(self, name)}")
+                raise _input_error(f"ActorSet.{name} must be > 0, got {getattr(self, name)}")
 
     @classmethod
     def unchecked(cls, cylinder_xy=None, cylinder_base_z=None, cylinder_height=None, cylinder_radius=None,
@@ -213,7 +217,7 @@ class ActorSet:
     def merged(self, other: "ActorSet") -> "ActorSet":
         """One set holding the actors of both."""
         if not isinstance(other, ActorSet):
-            raise DepthSensorError(f"can merge only an ActorSet, got {type(other).__name__}")
+            raise _input_error(f"can merge only an ActorSet, got {type(other).__name__}")
         return ActorSet(
             *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _FIELDS)
         )

@@ -19,14 +19,14 @@ World frame, meters, z up. The floor is one upward (+z) sheet at z = 0 under the
 whole footprint; the ceiling a downward (-z) sheet at the wall height. Walls are
 closed boxes 0.1-0.2 m thick, 2.4-2.8 m high, with door gaps 0.8-1.0 m wide
 (lintel above 2.0-2.1 m) or wide openings; the doors connect every room
-(:mod:`scenekit.floorplan`). Furniture keeps a path of ``passage_clearance_m`` to
-every door (:mod:`scenekit.furnish`). All box faces point outward.
+(:mod:`scenekit.procgen.floorplan`). Furniture keeps a path of ``passage_clearance_m`` to
+every door (:mod:`scenekit.procgen.furnish`). All box faces point outward.
 
 Randomness
 ----------
 ``numpy.random.default_rng(seed)`` only: layout first, then holes and noise. The
 same seed gives bit-identical arrays; scene ``index`` of a dataset uses
-:func:`scene_seed` ``(seed, index)``.
+:func:`scenekit.seeding.procgen_scene_seed` ``(seed, index)``.
 """
 from __future__ import annotations
 
@@ -39,11 +39,13 @@ from pathlib import Path
 
 import numpy as np
 
-from scenekit.apartment_mesh import KINDS, ApartmentLayout, layout_rectangles, surface_mesh
-from scenekit.floorplan import plan_floor
-from scenekit.furnish import furnish
+from scenekit.procgen.apartment_mesh import KINDS, ApartmentLayout, layout_rectangles, surface_mesh
+from scenekit.procgen.floorplan import plan_floor
+from scenekit.procgen.furnish import furnish
+from scenekit.procgen.tessellate import edge_length_for
 from scenekit.scene import Scene
-from scenekit.tessellate import edge_length_for
+from scenekit.seeding import procgen_scene_seed
+from scenekit.settings import check_real
 
 STYLES = ("scan", "cad")
 #: Bumped whenever the same (style, seed, recipe) would give different geometry.
@@ -67,11 +69,7 @@ def _range(value, name: str, lo: float, hi: float) -> tuple[float, float]:
 
 
 def _number(value, name: str, lo: float, hi: float) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ProcgenError(f"ApartmentSettings.{name} must be a number, got {value!r}")
-    if not (lo <= float(value) <= hi):
-        raise ProcgenError(f"ApartmentSettings.{name} must be in [{lo}, {hi}], got {value!r}")
-    return float(value)
+    return check_real("ApartmentSettings", name, value, lo, hi, ProcgenError)
 
 
 @dataclass(frozen=True)
@@ -192,12 +190,6 @@ def apartment_settings(style: str, overrides: Mapping[str, object] | None = None
         raise ProcgenError(f"unknown apartment setting(s) {', '.join(unknown)}; "
                            f"valid: {', '.join(names)}")
     return dataclasses.replace(preset, **overrides)
-
-
-def scene_seed(seed: int, index: int) -> int:
-    """The seed of scene ``index`` of a dataset with seed ``seed`` (both >= 0)."""
-    state = np.random.SeedSequence([_check_seed(seed), _check_seed(index, "index")])
-    return int(state.generate_state(1, dtype=np.uint64)[0])
 
 
 def scene_id(index: int) -> str:
@@ -359,7 +351,7 @@ def generate_dataset(
         path = out_dir / f"{sid}.glb"
         if not (reuse_existing and path.is_file()):
             index = all_ids.index(sid)
-            scene = generate_apartment(style, scene_seed(seed, index), target_triangles,
+            scene = generate_apartment(style, procgen_scene_seed(seed, index), target_triangles,
                                        settings, name=sid)
             write_scene(scene, path)
         paths.append(path)

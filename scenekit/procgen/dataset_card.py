@@ -3,7 +3,7 @@
 A card names a style, a seed, a scene count, the recipe passed to
 :func:`scenekit.procgen.generate_apartment` and the splits (lists of scene ids
 ``apt_000``, ``apt_001``, ...). Scene ``i`` is ``generate_apartment(style,
-scene_seed(seed, i), recipe.target_triangles, settings)``, so a card is a few
+procgen_scene_seed(seed, i), recipe.target_triangles, settings)``, so a card is a few
 lines of YAML and its scenes are made on demand by :meth:`DatasetCard.materialize`.
 See ``datasets/README.md`` for the format::
 
@@ -31,16 +31,17 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from scenekit.procgen import (ApartmentSettings, ProcgenError, apartment_settings,
-                              generate_apartment, generate_dataset, scene_id, scene_seed)
+from scenekit.procgen.generator import (ApartmentSettings, ProcgenError, apartment_settings, generate_apartment,
+                                        generate_dataset, scene_id)
 from scenekit.scene import Scene
+from scenekit.seeding import dataset_split_rng, procgen_scene_seed
 
 SPLIT_NAMES = ("train", "val", "val1", "val2", "test")
 REQUIRED_KEYS = ("name", "style", "seed", "count", "splits")
 OPTIONAL_KEYS = ("description", "recipe")
 RECIPE_KEYS = ("target_triangles", "settings")
 #: The cards shipped with dynnav (``datasets/`` at the repository root).
-CARDS_DIR = Path(__file__).resolve().parents[1] / "datasets"
+CARDS_DIR = Path(__file__).resolve().parents[2] / "datasets"
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 
@@ -87,7 +88,7 @@ class DatasetCard:
     style : str
         "scan" or "cad".
     seed : int
-        Dataset seed; scene ``i`` uses ``scene_seed(seed, i)``.
+        Dataset seed; scene ``i`` uses ``scenekit.seeding.procgen_scene_seed(seed, i)``.
     count : int
         Scenes ``apt_000`` .. ``apt_{count-1}``.
     recipe : Recipe
@@ -127,7 +128,7 @@ class DatasetCard:
     def scene(self, scene_id_: str) -> Scene:
         """Generate one scene in memory (no file)."""
         index = self._index(scene_id_)
-        return generate_apartment(self.style, scene_seed(self.seed, index),
+        return generate_apartment(self.style, procgen_scene_seed(self.seed, index),
                                   self.recipe.target_triangles, self.settings, name=scene_id_)
 
     def materialize(self, out_dir: str | Path, progress: bool = True) -> dict[str, Path]:
@@ -295,7 +296,7 @@ def partition(scene_ids: Sequence[str], sizes: Mapping[str, int], seed: int
     """
     if sum(sizes.values()) > len(scene_ids):
         raise DatasetCardError(f"split sizes {dict(sizes)} exceed the {len(scene_ids)} scenes")
-    order = np.random.default_rng(seed).permutation(len(scene_ids))
+    order = dataset_split_rng(seed).permutation(len(scene_ids))
     out, start = {}, 0
     for name, size in sizes.items():
         out[name] = sorted(scene_ids[i] for i in order[start:start + size])

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import ndimage
 
-from scenekit.floorplan import FloorPlan
+from scenekit.procgen.floorplan import FloorPlan
 
 CELL_M = 0.05
 DOOR_ZONE_DEPTH_M = 0.9
