@@ -84,3 +84,14 @@ def test_bad_settings():
     with pytest.raises(EpisodeError, match=r"EpisodeSettings: unknown key\(s\) \['max_geodesik'\]; "
                                            r"valid keys: .*'max_geodesic'"):
         EpisodeSettings.from_dict({"max_geodesik": 3})
+
+
+@pytest.mark.parametrize("values, message", [
+    ({"goal_radius": 0.0}, r"EpisodeSettings.goal_radius: expected a number in \(0, inf\), got 0.0"),
+    ({"ratio_threshold": 0.9}, r"EpisodeSettings.ratio_threshold: expected a number in \[1, inf\), got 0.9"),
+    ({"retries_per_goal": 0}, r"EpisodeSettings.retries_per_goal: expected an int in \[1, inf\], got 0"),
+    ({"min_geodesic": 5.0, "max_geodesic": 2.0}, r"EpisodeSettings: need min_geodesic < max_geodesic, got 5.0, 2.0"),
+])
+def test_bad_settings_name_the_field_range_and_value(values, message):
+    with pytest.raises(EpisodeError, match=message):
+        EpisodeSettings(**values)

@@ -380,3 +380,26 @@ def test_undulating_terrain_far_from_the_origin_works(real_meshes):
     field = mesh.distance_field(p)
     q = mesh.sample_navigable(np.random.default_rng(1), 0)
     assert field.distance(q) == pytest.approx(mesh.geodesic_distance(p, q), rel=0.02)
+
+
+def test_settings_default_to_the_locobot_and_for_robot_takes_another():
+    from scenekit.robot import LOCOBOT, RobotSpec
+
+    s = NavMeshSettings()
+    assert (s.agent_radius, s.agent_height) == (LOCOBOT.radius, LOCOBOT.height) == (0.18, 0.8)
+    tall = NavMeshSettings.for_robot(RobotSpec(radius=0.25, height=1.2), cell_size=0.1)
+    assert (tall.agent_radius, tall.agent_height, tall.cell_size) == (0.25, 1.2, 0.1)
+    assert NavMeshSettings.for_robot(LOCOBOT) == s
+    with pytest.raises(NavMeshError, match="for_robot: expected a RobotSpec, got float"):
+        NavMeshSettings.for_robot(0.18)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("cell_size", 2.0, r"NavMeshSettings.cell_size: expected a number in \[0.005, 1\], got 2.0"),
+    ("agent_radius", -0.1, r"NavMeshSettings.agent_radius: expected a number in \[0, 5\], got -0.1"),
+    ("max_slope_deg", float("nan"), r"NavMeshSettings.max_slope_deg: expected a number in \[0, 89\], got nan"),
+    ("agent_height", True, r"NavMeshSettings.agent_height: expected a number in \[0.05, 5\], got True"),
+])
+def test_settings_out_of_range_name_the_field_range_and_value(field, value, message):
+    with pytest.raises(NavMeshError, match=message):
+        NavMeshSettings(**{field: value})

@@ -541,3 +541,16 @@ def test_bad_actor_sets_raise():
     with pytest.raises(DepthSensorError, match="finite"):
         ActorSet.from_boxes([[np.inf, 0, 0]], [0.1, 0.1, 0.1])
     assert len(ActorSet()) == 0
+
+
+def test_settings_mount_defaults_to_the_locobot_camera_and_for_robot_takes_another():
+    from scenekit.robot import LOCOBOT, RobotSpec
+
+    s = DepthSensorSettings()
+    assert (s.sensor_height, s.pitch_deg) == (LOCOBOT.camera_height, LOCOBOT.camera_pitch_deg) == (0.88, 0.0)
+    tilted = DepthSensorSettings.for_robot(RobotSpec(camera_height=1.2, camera_pitch_deg=-20.0), width=64)
+    assert (tilted.sensor_height, tilted.pitch_deg, tilted.width, tilted.height) == (1.2, -20.0, 64, 128)
+    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings.width: expected an int in \[1, 4096\], got 0"):
+        DepthSensorSettings(width=0)
+    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings.hfov_deg: expected a number in \(0, 170\], got 0"):
+        DepthSensorSettings(hfov_deg=0)
