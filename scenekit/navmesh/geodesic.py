@@ -46,8 +46,9 @@ import scipy.sparse
 from scenekit.navmesh.heightfield import DIRECTIONS
 
 __all__ = ["STENCIL_RADIUS", "MAX_GRAPH_EDGES", "stencil_radius_for", "stencil_moves", "move_chain",
-           "cached_move_chain", "follow_chain", "reach", "corner_cells", "stencil_graph", "with_source_edges", "line_of_sight",
-           "surface_length", "bilinear", "predecessor_chain", "string_pull", "tighten_corners", "DistanceField"]
+           "cached_move_chain", "follow_chain", "reach", "corner_cells", "stencil_graph", "with_source_edges",
+           "line_of_sight", "surface_length", "bilinear", "predecessor_chain", "string_pull", "tighten_corners",
+           "DistanceField"]
 
 #: Largest |a|, |b| of a stencil move (cells); see the module docstring for the error.
 STENCIL_RADIUS = 4

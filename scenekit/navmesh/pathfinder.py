@@ -41,7 +41,8 @@ import scipy.sparse
 from scipy.sparse import csgraph
 
 from scenekit.navmesh.geodesic import (
-    cached_move_chain, corner_cells, follow_chain, line_of_sight, predecessor_chain, reach, stencil_graph, stencil_moves, stencil_radius_for, string_pull, surface_length, tighten_corners, with_source_edges,
+    cached_move_chain, corner_cells, follow_chain, line_of_sight, predecessor_chain, reach, stencil_graph,
+    stencil_moves, stencil_radius_for, string_pull, surface_length, tighten_corners, with_source_edges,
 )
 
 __all__ = ["BLOCK_CELLS", "COARSE_RADIUS", "CoarseGraph", "PathFinder"]

@@ -28,7 +28,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from scenekit.procgen.generator import (ApartmentSettings, ProcgenError, apartment_settings, generate_apartment,
