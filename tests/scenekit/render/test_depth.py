@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from scenekit.actors import ActorSet, composite_general, composite_level
-from scenekit.depth import CameraPose, DepthSensor, DepthSensorError, DepthSensorSettings, DepthSource
+from scenekit.render.actors import ActorSet, composite_general, composite_level
+from scenekit.render.depth import CameraPose, DepthSensor, DepthSensorError, DepthSensorSettings, DepthSource
 from scenekit.scene import Scene, load_scene
 
 # ----------------------------------------------------------------------------- helpers
@@ -368,7 +368,7 @@ def test_level_kernel_culling_keeps_cylinders_at_the_view_edge():
 def test_level_kernel_candidate_rows_cover_every_hit():
     """The row pruning against the plain per-pixel test over all rows, actors above, below and
     around the camera height (caps seen from above and below), on a 127-row image (a level row)."""
-    import scenekit.actors as kernels
+    import scenekit.render.actors as kernels
 
     rng = np.random.default_rng(11)
     settings = DepthSensorSettings(width=64, height=127)
@@ -541,3 +541,16 @@ def test_bad_actor_sets_raise():
     with pytest.raises(DepthSensorError, match="finite"):
         ActorSet.from_boxes([[np.inf, 0, 0]], [0.1, 0.1, 0.1])
     assert len(ActorSet()) == 0
+
+
+def test_settings_mount_defaults_to_the_locobot_camera_and_for_robot_takes_another():
+    from scenekit.robot import LOCOBOT, RobotSpec
+
+    s = DepthSensorSettings()
+    assert (s.sensor_height, s.pitch_deg) == (LOCOBOT.camera_height, LOCOBOT.camera_pitch_deg) == (0.88, 0.0)
+    tilted = DepthSensorSettings.for_robot(RobotSpec(camera_height=1.2, camera_pitch_deg=-20.0), width=64)
+    assert (tilted.sensor_height, tilted.pitch_deg, tilted.width, tilted.height) == (1.2, -20.0, 64, 128)
+    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings.width: expected an int in \[1, 4096\], got 0"):
+        DepthSensorSettings(width=0)
+    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings.hfov_deg: expected a number in \(0, 170\], got 0"):
+        DepthSensorSettings(hfov_deg=0)
