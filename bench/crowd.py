@@ -41,8 +41,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from crowd import Crowd, CrowdSettings, PedestrianCollisions  # noqa: E402
-from scenekit.actors import composite_general, composite_level  # noqa: E402
-from scenekit.depth import DepthSensor, DepthSensorSettings  # noqa: E402
+from scenekit.render.actors import composite_general, composite_level  # noqa: E402
+from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 from scenekit.navmesh import build_navmesh  # noqa: E402
 from scenekit.procgen import generate_apartment  # noqa: E402
 

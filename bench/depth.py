@@ -31,8 +31,8 @@ import time
 import numpy as np
 
 from scenekit import Scene
-from scenekit.actors import ActorSet, composite_general, composite_level
-from scenekit.depth import DepthSensor, DepthSensorSettings
+from scenekit.render.actors import ActorSet, composite_general, composite_level
+from scenekit.render.depth import DepthSensor, DepthSensorSettings
 
 TARGET_TRIANGLES = 200_000
 RESOLUTIONS = (64, 128, 256)

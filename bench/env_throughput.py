@@ -62,9 +62,9 @@ import numpy as np  # noqa: E402
 
 from policies.envs import NavEnv, NavEnvConfig  # noqa: E402
 from policies.envs.interactive import points_along  # noqa: E402
-from scenekit.actors import ActorSet  # noqa: E402
-from scenekit.batch import ensure_navmesh  # noqa: E402
-from scenekit.depth import DepthSensor, DepthSensorSettings  # noqa: E402
+from scenekit.render.actors import ActorSet  # noqa: E402
+from scenekit.navmesh.cache import ensure_navmesh  # noqa: E402
+from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 from scenekit.episodes import generate_episodes, save_episodes  # noqa: E402
 from scenekit.navmesh import NavMeshSettings  # noqa: E402
 from scenekit.procgen import generate_apartment, write_scene  # noqa: E402

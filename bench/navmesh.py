@@ -17,7 +17,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
-from scenekit import Scene, load_scene, pathfinding
+from scenekit import Scene, load_scene
+from scenekit.navmesh import pathfinder as pathfinding
 from scenekit.navmesh import NavMeshSettings, build_navmesh
 
 SHARED_SCENES = Path(__file__).resolve().parents[1].parent / "shared" / "scenes"

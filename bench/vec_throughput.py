@@ -124,7 +124,7 @@ def dummy_step_seconds(size: int) -> float:
 
 def nav_config(folder: Path, size: int):
     from policies.envs.nav_env import NavEnvConfig
-    from scenekit.depth import DepthSensorSettings
+    from scenekit.render.depth import DepthSensorSettings
 
     return NavEnvConfig(scenes=(str(folder / "apartment.glb"),), navmesh_dir=str(folder / "navmeshes"), scene_up="y",
                         depth=DepthSensorSettings(width=size, height=size, num_threads=1), pedestrians=0)

@@ -10,7 +10,7 @@ from policies.envs.episode_source import EPISODE_ORDERS, SCENE_ORDERS
 from policies.envs.interactive import InteractiveSettings
 from policies.envs.tasks import TASKS, TaskSettings
 from policies.envs.world import WorldSettings
-from scenekit.depth import DepthSensorSettings
+from scenekit.render.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings
 from scenekit.navmesh import NavMeshSettings
 from scenekit.robot import LOCOBOT, RobotSpec

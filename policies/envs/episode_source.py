@@ -1,7 +1,7 @@
 """Where a NavEnv's episodes come from: the scenes of one environment process and their PointNav episodes.
 
 Scenes are mesh files (any format ``scenekit.load_scene`` reads). Each scene is loaded once and
-kept with its navmesh (``scenekit.batch.ensure_navmesh``: cached on disk, rebuilt when stale),
+kept with its navmesh (``scenekit.navmesh.cache.ensure_navmesh``: cached on disk, rebuilt when stale),
 its depth source and its collision proxies (one per island, built on first use) in an LRU cache of
 ``cache_size`` scenes, so switching back to a recent scene costs nothing.
 
@@ -37,7 +37,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from scenekit.batch import ensure_navmesh, scene_name
+from scenekit.navmesh.cache import ensure_navmesh, scene_name
 from scenekit.episodes import (EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, load_episodes,
                                validate_episode)
 from scenekit.navmesh import NavMeshSettings, build_navmesh
@@ -62,7 +62,7 @@ class SceneAssets:
         The mesh file.
     scene : scenekit.Scene
     navmesh : scenekit.navmesh.NavMesh
-    depth : scenekit.depth.DepthSource
+    depth : scenekit.render.depth.DepthSource
     episodes : list of PointNavEpisode
         This scene's episodes of the episodes file, validated ([] when sampled on the fly).
     """

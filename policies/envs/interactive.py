@@ -9,7 +9,7 @@ Catalog (:data:`CATALOG`)
 Small household objects as simple solids with the sizes and masses of YCB objects (Calli et al.
 2015, the object set the paper's InteractiveNav used), rounded: boxes (extents x, y, z) and upright
 cylinders (diameter, height). Simple shapes keep the collision cheap and the depth camera draws
-them exactly (:class:`scenekit.actors.ActorSet` boxes and cylinders).
+them exactly (:class:`scenekit.render.actors.ActorSet` boxes and cylinders).
 
 =====================  ========  =========================  =======
 name                   shape     size, m                    mass kg
@@ -54,7 +54,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from scenekit.actors import ActorSet
+from scenekit.render.actors import ActorSet
 from scenekit.settings import checked_keys
 
 __all__ = ["InteractiveError", "ObjectKind", "CATALOG", "InteractiveSettings", "Placement", "points_along",
@@ -329,7 +329,7 @@ def object_actors(cylinder, half_extents, position, quaternion, floor_z) -> Acto
 
 def drawing(cylinder, half_extents, position, quaternion, floor_z) -> tuple[ActorSet, np.ndarray]:
     """What the depth camera draws of the objects at their current poses, and (k,) int64: which object
-    each actor is (the set's cylinders first, then its boxes, as in :class:`~scenekit.actors.ActorSet`).
+    each actor is (the set's cylinders first, then its boxes, as in :class:`~scenekit.render.actors.ActorSet`).
 
     Upright objects are drawn exactly: a box as a box (its yaw), a cylinder as a cylinder. A tipped
     object is drawn as the upright box bounding it (a cylinder's about its axis's horizontal
@@ -399,7 +399,7 @@ def in_view(center, radius, position, yaw: float, settings) -> np.ndarray:
     ----------
     center : (k, 3) float64, meters, world frame; radius : (k,) float64, meters.
     position : (3,) float64, the agent's floor point, meters; yaw : radians.
-    settings : scenekit.depth.DepthSensorSettings (camera height, pitch, field of view, size).
+    settings : scenekit.render.depth.DepthSensorSettings (camera height, pitch, field of view, size).
     """
     pitch = math.radians(settings.pitch_deg)
     cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)

@@ -15,7 +15,7 @@ from policies.envs.config import DEPTH_SOURCES, Box, NavEnvConfig, NavEnvError
 from policies.envs.episode_source import EpisodeSource
 from policies.envs.tasks import StepFacts, make_task
 from policies.envs.world import World
-from scenekit.depth import DepthSensor
+from scenekit.render.depth import DepthSensor
 from scenekit.seeding import episode_stream_rng
 
 __all__ = ["NavEnvError", "NavEnvConfig", "NavEnv", "Box", "DEPTH_SOURCES"]
@@ -212,7 +212,7 @@ class NavEnv:
             if self._crowd is None or self._crowd.navmesh is not navmesh or self._crowd.count != count:
                 c = self.config
                 self._crowd = Crowd(navmesh, count, robot=c.robot, settings=c.crowd)
-                self._checker = self._crowd.collision_checker(c.robot)
+                self._checker = self._crowd.collision_checker()
             self._crowd.reset(episode_stream_rng(seed, scene_id, index, "pedestrians"), self._position, island)
             self._checker.update(xy, self._crowd.positions[:, :2])
             self._ped = self._checker.check()

@@ -13,7 +13,7 @@ flat world of static boxes built once (:func:`build_collision_proxy`, cached by 
    island plus a margin), their floor height, filled outward to every other cell from the nearest
    island cell, so stairs and ramps get the floor of the step next to them.
 2. :func:`obstacle_cells` - the scene triangles voxelized with the navmesh's own rasterizer
-   (``scenekit.heightfield.rasterize_triangles``, conservative); a cell is an obstacle where a
+   (``scenekit.navmesh.heightfield.rasterize_triangles``, conservative); a cell is an obstacle where a
    solid span lies between ``local floor + max_climb`` and ``local floor + agent_height``: walls,
    furniture, low ceilings; not the floor, a low step or a lamp overhead.
 3. :func:`blocked_cells` - on a grid ``subdivision`` times finer: the obstacles, plus every cell
@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from scenekit.heightfield import rasterize_triangles
+from scenekit.navmesh.heightfield import rasterize_triangles
 
 __all__ = ["CollisionProxyError", "CollisionProxy", "build_collision_proxy", "island_floor", "obstacle_cells",
            "island_reach", "blocked_cells", "merge_rectangles"]

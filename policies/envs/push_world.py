@@ -66,7 +66,7 @@ from policies.envs.interactive import InteractiveError, InteractiveSettings, Pla
 from policies.envs.proxy import CollisionProxy
 from policies.envs.tasks import GRAVITY
 from policies.envs.world import World, disconnect_client, proxy_boxes, pybullet_client
-from scenekit.actors import ActorSet
+from scenekit.render.actors import ActorSet
 
 __all__ = ["PushStep", "PushWorld"]
 
@@ -253,7 +253,7 @@ class PushWorld:
         return self._orientation.copy()
 
     def actors(self, position=None, yaw: float = 0.0, camera=None):
-        """The objects as a :class:`scenekit.actors.ActorSet` for the depth camera, None without objects.
+        """The objects as a :class:`scenekit.render.actors.ActorSet` for the depth camera, None without objects.
 
         With the camera's pose (``position`` (3,), the agent's floor point, and ``yaw``) and its
         ``camera`` settings (``DepthSensorSettings``), only the objects that may show in its image

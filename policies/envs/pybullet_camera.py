@@ -1,4 +1,4 @@
-"""A :class:`scenekit.depth.DepthSource` rendered by pybullet's ``getCameraImage`` (the benchmark baseline).
+"""A :class:`scenekit.render.depth.DepthSource` rendered by pybullet's ``getCameraImage`` (the benchmark baseline).
 
 The whole scene mesh is one visual shape in a private pybullet DIRECT client (pybullet refuses
 meshes this large through ``createVisualShape(vertices=...)``, so it is written to a temporary OBJ
@@ -6,14 +6,14 @@ file and loaded from there). In DIRECT mode pybullet renders with its CPU TinyRe
 what a pybullet/iGibson-style environment pays per frame without a GPU; ``bench/env_throughput.py``
 compares it with the open3d ray caster.
 
-Conventions are those of :mod:`scenekit.depth` (pose, camera axes, pinhole, z-depth clipped to
+Conventions are those of :mod:`scenekit.render.depth` (pose, camera axes, pinhole, z-depth clipped to
 [min_depth, max_depth] and normalized to [0, 1], 1 = no hit). The OpenGL depth buffer value ``b``
 becomes z-depth ``near * far / (far - (far - near) * b)`` with ``far = max_depth`` and
 ``near = max(min_depth, 0.01)`` m; anything nearer than ``near`` is clipped away by the rasterizer
 (the ray caster would report it), a difference that does not matter for a speed baseline.
 
 Actors (pedestrians) are drawn as pooled visual bodies: one cylinder or box body per actor of an
-:class:`~scenekit.actors.ActorSet`, shapes created once per distinct size (rounded to 1 mm),
+:class:`~scenekit.render.actors.ActorSet`, shapes created once per distinct size (rounded to 1 mm),
 moved each frame; unused pool bodies are parked far below the scene.
 """
 from __future__ import annotations
@@ -24,8 +24,8 @@ import tempfile
 
 import numpy as np
 
-from scenekit.actors import ActorSet, DepthSensorError
-from scenekit.depth import DepthSensorSettings, checked_sensor_inputs
+from scenekit.render import ActorSet, DepthSensorError
+from scenekit.render.depth import DepthSensorSettings, checked_sensor_inputs
 from scenekit.scene import Scene
 
 __all__ = ["PybulletDepthCamera"]

@@ -77,8 +77,8 @@ def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | N
         Unknown card or folder, a split the card does not have (its splits are listed), an empty
         folder, more scenes asked for than the split holds.
     """
-    from scenekit.batch import find_meshes, scene_name
-    from scenekit.dataset_card import CARDS_DIR, DatasetCardError, load_card
+    from scenekit.navmesh.cache import find_meshes, scene_name
+    from scenekit.procgen.dataset_card import CARDS_DIR, DatasetCardError, load_card
 
     path, data_dir = Path(scenes), Path(data_dir)
     if path.is_dir():
@@ -138,8 +138,8 @@ def prepare_scenes(scenes: SceneSet, progress: bool = True) -> SceneSet:
     """
     from tqdm import tqdm
 
-    from scenekit.batch import ensure_navmesh
-    from scenekit.dataset_card import DatasetCardError, DatasetSplit, load_card
+    from scenekit.navmesh.cache import ensure_navmesh
+    from scenekit.procgen.dataset_card import DatasetCardError, DatasetSplit, load_card
     from scenekit.navmesh import NavMeshSettings
 
     navmesh_dir = Path(scenes.navmesh_dir)
@@ -171,7 +171,7 @@ def nav_env_config(
     ``pedestrians`` None: the task's default (pointnav 0, socialnav 3).
     """
     from policies.envs import NavEnvConfig
-    from scenekit.depth import DepthSensorSettings
+    from scenekit.render.depth import DepthSensorSettings
 
     depth = DepthSensorSettings(width=depth_size, height=depth_size, num_threads=1)
     return NavEnvConfig(scenes=scenes.paths, episodes=None if episodes is None else str(episodes), task=task,
@@ -189,7 +189,7 @@ def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | P
     checkpoint or baseline is evaluated. Cached as
     ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz`` (scenes must be prepared).
     """
-    from scenekit.batch import ensure_navmesh
+    from scenekit.navmesh.cache import ensure_navmesh
     from scenekit.episodes import EpisodeError, generate_episodes, save_episodes
     from scenekit.navmesh import NavMeshSettings
 

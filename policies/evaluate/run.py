@@ -126,7 +126,7 @@ def pedestrians_of(env_config) -> int:
 
 def _plot(records: Sequence[Mapping], env_config, folder: Path, navmeshes: Mapping) -> list[Path]:
     from policies.evaluate.plots import plot_episode
-    from scenekit.batch import ensure_navmesh, scene_name
+    from scenekit.navmesh.cache import ensure_navmesh, scene_name
 
     paths = {scene_name(p): p for p in env_config.scenes}
     written = []

@@ -14,7 +14,7 @@ from policies.envs.interactive import (CATALOG, InteractiveError, InteractiveSet
 from scenekit.robot import LOCOBOT, RobotSpec
 from policies.envs.tasks import (InteractiveNavTask, StepFacts, TaskSettings, dynamic_disturbance,
                                  effort_efficiency, interactive_navigation_score, kinematic_disturbance)
-from scenekit.depth import DepthSensorSettings
+from scenekit.render.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
 from tests.meshes import write_boxes
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from policies.envs import NavEnv, NavEnvConfig, NavEnvError
-from scenekit.depth import DepthSensorSettings
+from scenekit.render.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, save_episodes
 from tests.meshes import write_boxes
 
@@ -285,7 +285,7 @@ def test_the_pedestrian_count_can_change_between_episodes(scenes):
 
 # ------------------------------------------------------------------ episode sources and scenes
 def test_episodes_from_a_json_gz_file(scenes, tmp_path):
-    from scenekit.batch import ensure_navmesh
+    from scenekit.navmesh.cache import ensure_navmesh
     from scenekit.navmesh import NavMeshSettings
 
     _, navmesh = ensure_navmesh(scenes["room"], NavMeshSettings(), scenes["folder"] / "navmeshes", up="z")
@@ -409,7 +409,7 @@ def test_bad_config_values_list_the_choices():
 
 def test_the_pybullet_camera_draws_the_actors_it_is_given(scenes):
     from policies.envs.pybullet_camera import PybulletDepthCamera
-    from scenekit.actors import ActorSet
+    from scenekit.render.actors import ActorSet
     from scenekit.scene import load_scene
 
     camera = PybulletDepthCamera(load_scene(scenes["room"], up="z"), DEPTH)

@@ -406,7 +406,7 @@ def room_config(tmp_path_factory):
     import trimesh
 
     from policies.envs.nav_env import NavEnvConfig
-    from scenekit.depth import DepthSensorSettings
+    from scenekit.render.depth import DepthSensorSettings
     from scenekit.episodes import EpisodeSettings
 
     folder = tmp_path_factory.mktemp("room")
