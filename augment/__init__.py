@@ -15,6 +15,7 @@ Specs as used by ``policies train --augment SPEC``: :func:`parse_stack` returns 
 Errors: :class:`AugmentError` (bad argument or input), :class:`AugmentSpecError` (bad spec);
 both are ``ValueError``.
 """
+
 from augment.dynamic import Constant, DynamicObstacles, Linear, Schedule, ramp
 from augment.image import AugmentError, Compose, Crop, Cutout, ImageOperator
 from augment.stack import OPERATOR_SYNTAX, AugmentSpecError, AugmentStack, parse_stack

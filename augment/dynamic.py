@@ -23,6 +23,7 @@ The spec ``dyn:A-B`` (see :mod:`augment.stack`) means
 the first half of training, then B pedestrians for the second half, with
 ``total_steps`` given by the trainer.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -147,9 +148,7 @@ class DynamicObstacles:
         if schedule is None:
             schedule = Constant(6 if count is None else _check_count(count, "DynamicObstacles count"))
         if not isinstance(schedule, (Constant, Linear)):
-            raise AugmentError(
-                f"DynamicObstacles schedule: expected Constant or Linear, got {type(schedule).__name__}"
-            )
+            raise AugmentError(f"DynamicObstacles schedule: expected Constant or Linear, got {type(schedule).__name__}")
         self._schedule = schedule
 
     @property

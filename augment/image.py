@@ -37,6 +37,7 @@ which measured 3-4x faster than the vectorized form at 32 x 128 x 128 (the
 per-element cost of torch's CPU kernels dominates there). Both give identical
 results.
 """
+
 from __future__ import annotations
 
 import math
@@ -46,9 +47,9 @@ from typing import Sequence
 
 import torch
 
-
 #: dtypes Cutout fills through a numpy view on CPU (numpy has no bfloat16).
 _NUMPY_FILL_DTYPES = (torch.float16, torch.float32, torch.float64)
+
 
 class AugmentError(ValueError):
     """Bad operator argument or bad input tensor; the message states expected vs got."""
@@ -96,8 +97,7 @@ class ImageOperator(ABC):
             raise AugmentError(f"{name} input: expected a torch.Tensor [B, C, H, W], got {type(x).__name__}")
         if x.dim() != 4 or not x.is_floating_point():
             raise AugmentError(
-                f"{name} input: expected a 4-D floating tensor [B, C, H, W], "
-                f"got shape {tuple(x.shape)} dtype {x.dtype}"
+                f"{name} input: expected a 4-D floating tensor [B, C, H, W], got shape {tuple(x.shape)} dtype {x.dtype}"
             )
         if x.shape[2] < 1 or x.shape[3] < 1:
             raise AugmentError(f"{name} input: expected H >= 1 and W >= 1, got shape {tuple(x.shape)}")
@@ -159,8 +159,8 @@ class Crop(ImageOperator):
             # CPU: one slice copy per frame through numpy views (~3x faster than the gather below)
             out = torch.empty((batch, channels, out_h, out_w), dtype=x.dtype)
             source, target = x.detach().numpy(), out.numpy()
-            for i, (t, l) in enumerate(zip(top.tolist(), left.tolist())):
-                target[i] = source[i, :, t:t + out_h, l:l + out_w]
+            for i, (t, left_px) in enumerate(zip(top.tolist(), left.tolist())):
+                target[i] = source[i, :, t : t + out_h, left_px : left_px + out_w]
             return out
         # every window as a view [B, C, H - out_h + 1, W - out_w + 1, out_h, out_w] (no copy);
         # indexing it with one (top, left) per frame copies the chosen windows: [B, C, out_h, out_w]
@@ -237,8 +237,8 @@ class Cutout(ImageOperator):
             # [B, 1, H, W] mask (torch's per-element cost dominates at these sizes); same result
             out = x.clone(memory_format=torch.contiguous_format)
             view = out.numpy()
-            for i, (t, l, h, w) in enumerate(zip(top.tolist(), left.tolist(), rect_h.tolist(), rect_w.tolist())):
-                view[i, :, t:t + h, l:l + w] = self.value
+            for i, (t, left_px, h, w) in enumerate(zip(top.tolist(), left.tolist(), rect_h.tolist(), rect_w.tolist())):
+                view[i, :, t : t + h, left_px : left_px + w] = self.value
             return out
         rows = torch.arange(height, device=x.device)
         cols = torch.arange(width, device=x.device)

@@ -22,6 +22,7 @@ operators in their order, defaults left out, numbers written so they read back
 exactly; ``parse_stack(str(s), total_steps=T) == s`` for every stack parsed with
 ``total_steps=T`` (T only matters for ``dyn:A-B``).
 """
+
 from __future__ import annotations
 
 import re
@@ -138,7 +139,9 @@ def parse_stack(spec: str, total_steps: int | None = None) -> AugmentStack:
     """
     if not isinstance(spec, str):
         raise AugmentSpecError(repr(spec), repr(spec), f"is a {type(spec).__name__}; expected a string")
-    if total_steps is not None and (isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1):
+    if total_steps is not None and (
+        isinstance(total_steps, bool) or not isinstance(total_steps, int) or total_steps < 1
+    ):
         raise AugmentError(f"parse_stack total_steps: expected an integer >= 1 or None, got {total_steps!r}")
     parts = [part.strip() for part in spec.split("+")]
     if parts == [""]:
@@ -227,6 +230,4 @@ def _dynamic_spec(dynamic: DynamicObstacles) -> str:
         return f"dyn:{schedule.count}"
     if isinstance(schedule, Linear) and schedule.start_step == 0:
         return f"dyn:{schedule.start}-{schedule.end}"
-    raise AugmentSpecError(
-        repr(dynamic), "dyn", "has a schedule a spec cannot express (dyn:A-B ramps from step 0)"
-    )
+    raise AugmentSpecError(repr(dynamic), "dyn", "has a schedule a spec cannot express (dyn:A-B ramps from step 0)")

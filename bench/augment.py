@@ -14,6 +14,7 @@ augmentation on one thread anyway).
 
 Usage: ``python bench/augment.py [--repeats N] [--threads T]``
 """
+
 from __future__ import annotations
 
 import argparse

@@ -25,6 +25,7 @@ Figures, for 3, 6, 12 and 18 pedestrians (``_<n>ped``)
 
     python bench/crowd.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,10 +42,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from crowd import Crowd, CrowdSettings, PedestrianCollisions  # noqa: E402
-from scenekit.render.actors import composite_general, composite_level  # noqa: E402
-from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 from scenekit.navmesh import build_navmesh  # noqa: E402
 from scenekit.procgen import generate_apartment  # noqa: E402
+from scenekit.render.actors import composite_general, composite_level  # noqa: E402
+from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 
 COUNTS = (3, 6, 12, 18)
 ENV_STEP_128_S = 1.0 / 340.0  # open3d render of a 128 x 128 frame: the env-step reference
@@ -80,8 +81,7 @@ class Kernel:
         if self.level:
             composite_level(image, actors, p.eye, p.forward, p.right, self.x, self.y)
         else:
-            composite_general(image, actors, p.eye, p.forward, p.right, p.up, self.x, self.y,
-                              s.focal_px, s.max_depth)
+            composite_general(image, actors, p.eye, p.forward, p.right, p.up, self.x, self.y, s.focal_px, s.max_depth)
 
 
 def main() -> None:
@@ -113,7 +113,8 @@ def main() -> None:
         seeds = iter(range(10**9))
         crowd = Crowd(navmesh, count)
         reset_s = cpu_seconds_per_call(
-            lambda: crowd.reset(np.random.default_rng(next(seeds)), agents[count % CASES]), window)
+            lambda: crowd.reset(np.random.default_rng(next(seeds)), agents[count % CASES]), window
+        )
         print(f"reset_ms_{tag}: {reset_s * 1e3:.1f}")
         crowd.reset(np.random.default_rng(count), agents[0])
         step_s = cpu_seconds_per_call(lambda: crowd.step(DT), window)
@@ -141,8 +142,11 @@ def main() -> None:
                     c.step(DT)
                 sets[shape].append(c.actors())
         composite = {}
-        for name, kernels, shape in (("level", level, "human"), ("tilted", tilted, "human"),
-                                     ("level_cylinder", level, "cylinder")):
+        for name, kernels, shape in (
+            ("level", level, "human"),
+            ("tilted", tilted, "human"),
+            ("level_cylinder", level, "cylinder"),
+        ):
             turn = iter(range(10**9))
 
             def kernel():

@@ -21,6 +21,7 @@ Figures
 
     python bench/depth.py [--quick]    # --quick: fewer repetitions
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,8 +47,10 @@ def box_apartment(target_triangles: int) -> Scene:
     rng = np.random.default_rng(0)
     parts = [((12.0, 9.0, 2.6), (6.0, 4.5, 1.3))]  # shell
     parts += [((0.15, 9.0, 2.6), (x, 4.5, 1.3)) for x in (4.0, 8.0)]  # two inner walls
-    parts += [(tuple(rng.uniform([0.4, 0.4, 0.4], [1.8, 1.2, 1.2])),
-               tuple(rng.uniform([0.5, 0.5, 0.3], [11.5, 8.5, 0.6]))) for _ in range(25)]
+    parts += [
+        (tuple(rng.uniform([0.4, 0.4, 0.4], [1.8, 1.2, 1.2])), tuple(rng.uniform([0.5, 0.5, 0.3], [11.5, 8.5, 0.6])))
+        for _ in range(25)
+    ]
     meshes = [trimesh.creation.box(extents=e).apply_translation(c) for e, c in parts]
     mesh = trimesh.util.concatenate(meshes)
     while len(mesh.faces) * 4 <= target_triangles * 1.3:
@@ -68,8 +71,9 @@ def floor_points(scene: Scene, count: int, rng: np.random.Generator) -> np.ndarr
     import open3d as o3d
 
     caster = o3d.t.geometry.RaycastingScene()
-    caster.add_triangles(o3d.core.Tensor(scene.vertices.astype(np.float32)),
-                         o3d.core.Tensor(scene.faces.astype(np.uint32)))
+    caster.add_triangles(
+        o3d.core.Tensor(scene.vertices.astype(np.float32)), o3d.core.Tensor(scene.faces.astype(np.uint32))
+    )
     lo, hi = scene.bounds
     found = []
     while sum(len(f) for f in found) < count:
@@ -143,14 +147,17 @@ def main() -> None:
 
                 def call():
                     s = (next(j) * batch) % (400 - batch)
-                    sensor.render_batch(points[s:s + batch], yaws[s:s + batch])
+                    sensor.render_batch(points[s : s + batch], yaws[s : s + batch])
 
                 print(f"fps_batch{batch}_{res}px_{tag}: {rate(call, window, per_core) * batch:.0f}")
 
     # Cost per ray of the open3d cast on this scene, and its floor: the same 64x64 frame over a scene of
     # one 20 x 20 m floor quad (2 triangles), where nothing but the per-ray overhead remains.
-    floor = Scene.from_arrays(np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0.0]]),
-                              np.array([[0, 1, 2], [0, 2, 3]]), "floor_quad")
+    floor = Scene.from_arrays(
+        np.array([[-10, -10, 0], [10, -10, 0], [10, 10, 0], [-10, 10, 0.0]]),
+        np.array([[0, 1, 2], [0, 2, 3]]),
+        "floor_quad",
+    )
     for what, target in (("scene", scene), ("floor_quad", floor)):
         sensor = DepthSensor(target, DepthSensorSettings(width=64, height=64, num_threads=1))
         spots = points if target is scene else np.zeros_like(points)  # the quad: always its center
@@ -167,8 +174,7 @@ def main() -> None:
         s = sensor.settings
         x = (np.arange(s.width) + 0.5 - s.width / 2) / s.focal_px
         y = (s.height / 2 - np.arange(s.height) - 0.5) / s.focal_px
-        cases = [(sensor.camera_pose(points[k], yaws[k]), sensor.render_meters(points[k], yaws[k]))
-                 for k in range(20)]
+        cases = [(sensor.camera_pose(points[k], yaws[k]), sensor.render_meters(points[k], yaws[k])) for k in range(20)]
         for humans in (False, True):
             for count in ACTOR_COUNTS:
                 sets = []
@@ -184,8 +190,9 @@ def main() -> None:
                     if name == "level":
                         composite_level(image, actors, pose.eye, pose.forward, pose.right, x, y)
                     else:
-                        composite_general(image, actors, pose.eye, pose.forward, pose.right, pose.up, x, y,
-                                          s.focal_px, s.max_depth)
+                        composite_general(
+                            image, actors, pose.eye, pose.forward, pose.right, pose.up, x, y, s.focal_px, s.max_depth
+                        )
 
                 copy_ms = 1e3 / rate(lambda: cases[0][1].copy(), window / 4)
                 ms = 1e3 / rate(kernel, window / 2) - copy_ms
@@ -194,8 +201,7 @@ def main() -> None:
 
     for name, pitch in (("level", 0.0), ("tilted", -20.0)):
         sensor = DepthSensor(scene, DepthSensorSettings(pitch_deg=pitch, num_threads=1))
-        crowds = [pedestrians_in_front(points, sensor.camera_pose(points[n], yaws[n]), 12, rng)
-                  for n in range(20)]
+        crowds = [pedestrians_in_front(points, sensor.camera_pose(points[n], yaws[n]), 12, rng) for n in range(20)]
         for count in (0, 12):
             k = iter(range(10**9))
 
@@ -204,6 +210,7 @@ def main() -> None:
                 sensor.render(points[n], yaws[n], crowds[n] if count else None)
 
             print(f"frame_ms_{name}_{count}cyl_128px_1thread: {1e3 / rate(frame, window):.3f}")
+
 
 if __name__ == "__main__":
     main()

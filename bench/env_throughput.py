@@ -44,6 +44,7 @@ Figures
 
     python bench/env_throughput.py [--quick]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,12 +63,12 @@ import numpy as np  # noqa: E402
 
 from policies.envs import NavEnv, NavEnvConfig  # noqa: E402
 from policies.envs.interactive import points_along  # noqa: E402
-from scenekit.render.actors import ActorSet  # noqa: E402
-from scenekit.navmesh.cache import ensure_navmesh  # noqa: E402
-from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 from scenekit.episodes import generate_episodes, save_episodes  # noqa: E402
 from scenekit.navmesh import NavMeshSettings  # noqa: E402
+from scenekit.navmesh.cache import ensure_navmesh  # noqa: E402
 from scenekit.procgen import generate_apartment, write_scene  # noqa: E402
+from scenekit.render.actors import ActorSet  # noqa: E402
+from scenekit.render.depth import DepthSensor, DepthSensorSettings  # noqa: E402
 
 TARGET_TRIANGLES = 200_000
 RESOLUTIONS = (64, 128, 256)
@@ -81,11 +82,17 @@ class PhaseTimer:
     ``task`` (the step minus the other phases) and ``steps``. Nested calls count once, in the outer phase.
     """
 
-    PHASES = {"crowd": [("crowd.pedestrians", "Crowd", "step"), ("crowd.collision", "PedestrianCollisions", "update"),
-                        ("crowd.collision", "PedestrianCollisions", "check"), ("policies.envs.nav_env", "NavEnv", "_actors")],
-              "motion": [("policies.envs.world", "World", "move"), ("policies.envs.push_world", "PushWorld", "move")],
-              "render": [("policies.envs.nav_env", "NavEnv", "_observe")],
-              "step": [("policies.envs.nav_env", "NavEnv", "step")]}  # fmt: skip
+    PHASES = {
+        "crowd": [
+            ("crowd.pedestrians", "Crowd", "step"),
+            ("crowd.collision", "PedestrianCollisions", "update"),
+            ("crowd.collision", "PedestrianCollisions", "check"),
+            ("policies.envs.nav_env", "NavEnv", "_actors"),
+        ],
+        "motion": [("policies.envs.world", "World", "move"), ("policies.envs.push_world", "PushWorld", "move")],
+        "render": [("policies.envs.nav_env", "NavEnv", "_observe")],
+        "step": [("policies.envs.nav_env", "NavEnv", "step")],
+    }
 
     def __init__(self) -> None:
         import importlib
@@ -215,12 +222,16 @@ def interactive_rows(folder: Path, base: NavEnvConfig, steps: int, actions) -> N
     rng = np.random.default_rng(1)
     found = []
     while len(found) < 8:
-        found += [ep for ep in generate_episodes(navmesh, Path(base.scenes[0]).name, 40, rng)
-                  if 9.5 <= ep.geodesic_distance <= 10.5]
+        found += [
+            ep
+            for ep in generate_episodes(navmesh, Path(base.scenes[0]).name, 40, rng)
+            if 9.5 <= ep.geodesic_distance <= 10.5
+        ]
     save_episodes(found[:8], folder / "ten_meters.json.gz")
     depth = DepthSensorSettings(width=128, height=128, num_threads=1)
-    config = dataclasses.replace(base, episodes=str(folder / "ten_meters.json.gz"), episode_order="sequential",
-                                 depth=depth)
+    config = dataclasses.replace(
+        base, episodes=str(folder / "ten_meters.json.gz"), episode_order="sequential", depth=depth
+    )
     for policy in ("path", "random"):
         runs = {task: Runner(dataclasses.replace(config, task=task)) for task in ("pointnav", "interactivenav")}
         followers = {task: PathFollower(run.env) for task, run in runs.items()}
@@ -344,6 +355,7 @@ def main() -> None:
             run.env.close()
 
         interactive_rows(Path(tmp), base, steps // 2 if args.quick else 1500, actions)
+
 
 if __name__ == "__main__":
     main()

@@ -26,6 +26,7 @@ evaluates the run already there with its own config.yaml (the training options a
     .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6]
                                        [--precision bf16] [--skip-training]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -62,21 +63,41 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
     parser.add_argument("--out", default="runs/bench/learning", help="run folder (replaced)")
     parser.add_argument("--data-dir", default="runs/bench/data", help="generated scenes and navmeshes")
-    parser.add_argument("--select", type=int, default=6,
-                        help="checkpoints to select among on val1 for the val2 report (default 6; 0: skip)")
+    parser.add_argument(
+        "--select",
+        type=int,
+        default=6,
+        help="checkpoints to select among on val1 for the val2 report (default 6; 0: skip)",
+    )
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
-    parser.add_argument("--precision", default="fp32",
-                        help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto")
+    parser.add_argument(
+        "--precision", default="fp32", help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto"
+    )
     args = parser.parse_args()
 
     started = time.perf_counter()
     out = Path(args.out)
-    config = RunConfig.from_dict(merge(preset_defaults("cpu"), {
-        "scenes": args.scenes, "split": "train", "num_train_scenes": args.train_scenes, "augment": args.augment,
-        "workers": args.workers, "data_dir": args.data_dir,
-        "train": {"total_steps": 10**9, "num_envs": args.envs, "seed": args.seed, "out_dir": str(out),
-                  "checkpoint_every": 5, "model": {"precision": args.precision}},
-    }))  # fmt: skip
+    config = RunConfig.from_dict(
+        merge(
+            preset_defaults("cpu"),
+            {
+                "scenes": args.scenes,
+                "split": "train",
+                "num_train_scenes": args.train_scenes,
+                "augment": args.augment,
+                "workers": args.workers,
+                "data_dir": args.data_dir,
+                "train": {
+                    "total_steps": 10**9,
+                    "num_envs": args.envs,
+                    "seed": args.seed,
+                    "out_dir": str(out),
+                    "checkpoint_every": 5,
+                    "model": {"precision": args.precision},
+                },
+            },
+        )
+    )
     train_minutes = None
     if args.skip_training:
         if latest_checkpoint(out) is None:
@@ -98,10 +119,20 @@ def main() -> int:
         print(f"curve_{k + 1:03d}_train_return: {returns[k]:.3f}")
 
     checkpoint = latest_checkpoint(out)
-    agent = lambda path: PolicySpec("checkpoint", checkpoint=str(path), model=vars(config.train.model),  # noqa: E731
-                                    augment=config.augment, depth_size=config.depth_size)
-    baselines = {"random": PolicySpec("random", depth_size=config.depth_size),
-                 "forward": PolicySpec("forward", depth_size=config.depth_size)}
+
+    def agent(path):
+        return PolicySpec(
+            "checkpoint",
+            checkpoint=str(path),
+            model=vars(config.train.model),
+            augment=config.augment,
+            depth_size=config.depth_size,
+        )
+
+    baselines = {
+        "random": PolicySpec("random", depth_size=config.depth_size),
+        "forward": PolicySpec("forward", depth_size=config.depth_size),
+    }
     val1 = split_config(args, config, "val1", out / "eval" / "episodes")
     pool = evaluation_pool(args.workers)
     try:
@@ -109,9 +140,19 @@ def main() -> int:
         print(f"agent_checkpoint: {checkpoint.name}")
         if args.select > 0:
             candidates = spread(sorted((out / "checkpoints").glob("model_*.pt")), args.select)
-            results = {path.stem: evaluate(agent(path), val1, out / "eval" / "select" / path.stem, seed=0,
-                                           workers=args.workers, plots=0, label=path.stem, pool=pool)
-                       for path in candidates}  # fmt: skip
+            results = {
+                path.stem: evaluate(
+                    agent(path),
+                    val1,
+                    out / "eval" / "select" / path.stem,
+                    seed=0,
+                    workers=args.workers,
+                    plots=0,
+                    label=path.stem,
+                    pool=pool,
+                )
+                for path in candidates
+            }
             for name, result in results.items():
                 print(f"val1_{name}_success: {result['metrics']['success']['mean']:.3f}")
                 print(f"val1_{name}_spl: {result['metrics']['spl']['mean']:.3f}")
@@ -119,8 +160,14 @@ def main() -> int:
             print(f"selected_checkpoint: {best}")
             print(f"selected_env_steps: {steps_at(series, best)}")
             val2 = split_config(args, config, "val2", out / "eval-val2" / "episodes")
-            report(val2, {"selected": agent(out / "checkpoints" / f"{best}.pt"), "last": agent(checkpoint),
-                          **baselines}, out / "eval-val2", "val2_", args.workers, pool)  # fmt: skip
+            report(
+                val2,
+                {"selected": agent(out / "checkpoints" / f"{best}.pt"), "last": agent(checkpoint), **baselines},
+                out / "eval-val2",
+                "val2_",
+                args.workers,
+                pool,
+            )
     finally:
         if pool is not None:
             pool.shutdown()

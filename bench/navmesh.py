@@ -8,6 +8,7 @@ under 0.3 s) and ``build_seconds_200k`` (the navmesh, under 2 s).
 
     python bench/navmesh.py [--quick]    # --quick: skip the shared meshes
 """
+
 from __future__ import annotations
 
 import argparse
@@ -18,8 +19,8 @@ import numpy as np
 import trimesh
 
 from scenekit import Scene, load_scene
-from scenekit.navmesh import pathfinder as pathfinding
 from scenekit.navmesh import NavMeshSettings, build_navmesh
+from scenekit.navmesh import pathfinder as pathfinding
 
 SHARED_SCENES = Path(__file__).resolve().parents[1].parent / "shared" / "scenes"
 TARGET_TRIANGLES = 200_000
@@ -51,13 +52,19 @@ def box_apartment(seed: int, target_triangles: int) -> Scene:
     for x in (0.0, 4.0, 8.0, 12.0):  # walls along y, a door in every interior one
         for y0, y1 in ((0.0, 4.5), (4.5, 9.0)):
             if 0 < x < w:
-                parts += [box((x - t / 2, y0, 0), (x + t / 2, y0 + 1.5, h)), box((x - t / 2, y0 + 2.4, 0), (x + t / 2, y1, h))]
+                parts += [
+                    box((x - t / 2, y0, 0), (x + t / 2, y0 + 1.5, h)),
+                    box((x - t / 2, y0 + 2.4, 0), (x + t / 2, y1, h)),
+                ]
             else:
                 parts.append(box((x - t / 2, y0, 0), (x + t / 2, y1, h)))
     for y in (0.0, 4.5, 9.0):
         for x0, x1 in ((0.0, 4.0), (4.0, 8.0), (8.0, 12.0)):
             if 0 < y < d:
-                parts += [box((x0, y - t / 2, 0), (x0 + 1.2, y + t / 2, h)), box((x0 + 2.1, y - t / 2, 0), (x1, y + t / 2, h))]
+                parts += [
+                    box((x0, y - t / 2, 0), (x0 + 1.2, y + t / 2, h)),
+                    box((x0 + 2.1, y - t / 2, 0), (x1, y + t / 2, h)),
+                ]
             else:
                 parts.append(box((x0, y - t / 2, 0), (x1, y + t / 2, h)))
     for cx, cy in [(2, 2.25), (6, 2.25), (10, 2.25), (2, 6.75), (6, 6.75), (10, 6.75)]:
@@ -132,7 +139,7 @@ def measure(name: str, scene: Scene, settings: NavMeshSettings, queries: int, re
         mesh.geodesic_distance(a, goal)
     print(f"{name}_geodesic_same_goal_queries_per_s: {queries / (time.perf_counter() - t0):.1f}")
     seconds = []
-    for _, b in pairs[:max(5, queries // 4)]:
+    for _, b in pairs[: max(5, queries // 4)]:
         t0 = time.perf_counter()
         field = mesh.distance_field(b)
         seconds.append(time.perf_counter() - t0)
@@ -144,8 +151,13 @@ def measure(name: str, scene: Scene, settings: NavMeshSettings, queries: int, re
     for p in points:
         field.distance(p)
     print(f"{name}_field_lookups_per_s: {len(points) / (time.perf_counter() - t0):.0f}")
-    return {"build_seconds": min(walls), "graph_seconds": graph_seconds, "shortest_path_ms": path_ms,
-            "distance_field_ms": field_ms, "mesh": mesh}
+    return {
+        "build_seconds": min(walls),
+        "graph_seconds": graph_seconds,
+        "shortest_path_ms": path_ms,
+        "distance_field_ms": field_ms,
+        "mesh": mesh,
+    }
 
 
 def accuracy(name: str, mesh, goals: int = 4) -> None:
@@ -166,7 +178,9 @@ def accuracy(name: str, mesh, goals: int = 4) -> None:
         for _ in range(10):
             a = mesh.sample_navigable(rng, 0)
             ca = int(mesh.locate(a))
-            legs = np.hypot(*((a[:2] - mesh.origin) / mesh.cell_size - finder.cell_uv[ca])) + np.hypot(*(uv - finder.cell_uv[cell]))
+            legs = np.hypot(*((a[:2] - mesh.origin) / mesh.cell_size - finder.cell_uv[ca])) + np.hypot(
+                *(uv - finder.cell_uv[cell])
+            )
             stencil = finder._tree(cell, coarse=False)[0][ca] + legs * mesh.cell_size  # the stencil path, end to end
             if stencil > 1.0:
                 path_err.append(mesh.geodesic_distance(a, goal) / stencil - 1)

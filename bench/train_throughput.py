@@ -32,6 +32,7 @@ rate at which that work would just fill every core, whatever the overlap),
 
     .venv/bin/python bench/train_throughput.py [--cases cpu,paper] [--updates N] [--device cpu|cuda|all]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -46,10 +47,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import torch  # noqa: E402
 
-from policies.envs.factory import ShardedEnvFactory  # noqa: E402
-from policies.envs.vec_env import VecNavEnv  # noqa: E402
 from policies.config import ModelConfig, TrainConfig  # noqa: E402
+from policies.envs.factory import ShardedEnvFactory  # noqa: E402
 from policies.envs.scenes import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
+from policies.envs.vec_env import VecNavEnv  # noqa: E402
 from policies.train.loop import PhaseThreads, build_runner  # noqa: E402
 
 CASES = {"cpu": (64, 16, 2, 3), "paper": (128, 8, min(8, os.cpu_count() or 1), 1)}
@@ -72,18 +73,23 @@ def env_only(env: VecNavEnv, seconds: float) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int,
-            precision: str = "fp32") -> dict:
+def measure(
+    scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int, precision: str = "fp32"
+) -> dict:
     size, num_envs, workers, _ = CASES[preset]
     cores = os.cpu_count() or 1
     collect_threads, update_threads = (threads, threads) if threads else (max(1, cores - workers), cores)
     torch.set_num_threads(update_threads)  # as policies train
-    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, model=ModelConfig(preset=preset, precision=precision))
+    cfg = TrainConfig(
+        num_envs=num_envs, device=device, log_interval=0, model=ModelConfig(preset=preset, precision=precision)
+    )
     env = make_env(scenes, size, num_envs, workers)
     try:
         ceiling = env_only(env, env_seconds)
         with contextlib.redirect_stdout(sys.stderr):  # rsl-rl's construction messages stay off the figures
-            runner = build_runner(PhaseThreads(env, cfg.ppo.num_steps_per_env, collect_threads, update_threads), cfg, None)
+            runner = build_runner(
+                PhaseThreads(env, cfg.ppo.num_steps_per_env, collect_threads, update_threads), cfg, None
+            )
         runner.start(1 + updates)
         runner.run_iteration()  # warm-up: first scene loads, allocator, oneDNN kernels
         collect = update = 0.0
@@ -99,11 +105,20 @@ def measure(scenes, preset: str, device: str, updates: int, env_seconds: float, 
     total = collect + update
     env_ms, learner_ms = 1e3 * workers_cpu / steps, 1e3 * learner_cpu / steps
     bound = 1e3 * cores / (env_ms + learner_ms) if env_ms + learner_ms > 0 else float("nan")
-    return {"train_steps_per_s": steps / total, "collect_share": collect / total, "update_share": update / total,
-            "collect_s_per_update": collect / updates, "update_s_per_update": update / updates,
-            "env_only_steps_per_s": ceiling, "env_core_ms_per_step": env_ms, "learner_core_ms_per_step": learner_ms,
-            "core_bound_steps_per_s": bound, "share_of_core_bound": steps / total / bound,
-            "learner_threads_collect": collect_threads, "learner_threads_update": update_threads}  # fmt: skip
+    return {
+        "train_steps_per_s": steps / total,
+        "collect_share": collect / total,
+        "update_share": update / total,
+        "collect_s_per_update": collect / updates,
+        "update_s_per_update": update / updates,
+        "env_only_steps_per_s": ceiling,
+        "env_core_ms_per_step": env_ms,
+        "learner_core_ms_per_step": learner_ms,
+        "core_bound_steps_per_s": bound,
+        "share_of_core_bound": steps / total / bound,
+        "learner_threads_collect": collect_threads,
+        "learner_threads_update": update_threads,
+    }
 
 
 def figure_text(key: str, value) -> str:
@@ -135,13 +150,20 @@ def main() -> int:
     parser.add_argument("--device", default="all", help="cpu, cuda or all (all: cpu, plus cuda when available)")
     parser.add_argument("--env-seconds", type=float, default=10.0, help="seconds of env-only stepping per case")
     parser.add_argument("--data-dir", default="runs/bench/data", help="where the apartment is generated")
-    parser.add_argument("--no-variants", action="store_true",
-                        help="skip the cpu preset's bf16 variant")
-    parser.add_argument("--threads", type=int, default=0,
-                        help="torch threads of the learner in both phases (default: per phase, as policies train)")
-    parser.add_argument("--repeats", type=int, default=1,
-                        help="rounds over a case's variants, interleaved (default 1); figures of each variant's "
-                             "median round, with _min / _max of its rate")  # fmt: skip
+    parser.add_argument("--no-variants", action="store_true", help="skip the cpu preset's bf16 variant")
+    parser.add_argument(
+        "--threads",
+        type=int,
+        default=0,
+        help="torch threads of the learner in both phases (default: per phase, as policies train)",
+    )
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=1,
+        help="rounds over a case's variants, interleaved (default 1); figures of each variant's "
+        "median round, with _min / _max of its rate",
+    )
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
@@ -158,8 +180,17 @@ def main() -> int:
             rounds = {tag: [] for tag, _ in variants}
             for _ in range(args.repeats):  # interleaved: a drift of the machine's speed hits every variant alike
                 for tag, precision in variants:
-                    rounds[tag].append(measure(scenes, preset, device, args.updates or CASES[preset][3],
-                                               args.env_seconds, args.threads, precision))
+                    rounds[tag].append(
+                        measure(
+                            scenes,
+                            preset,
+                            device,
+                            args.updates or CASES[preset][3],
+                            args.env_seconds,
+                            args.threads,
+                            precision,
+                        )
+                    )
             rates = {}
             for tag, results in rounds.items():
                 results = sorted(results, key=lambda figures: figures["train_steps_per_s"])

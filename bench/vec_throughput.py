@@ -20,6 +20,7 @@ machine shared with other jobs scale with it).
 
     .venv/bin/python bench/vec_throughput.py [--seconds S] [--envs N] [--nav-envs M] [--skip-navenv]
 """
+
 from __future__ import annotations
 
 import argparse
@@ -95,8 +96,9 @@ def time_steps(env: VecNavEnv, seconds: float) -> tuple[float, int]:
     return time.perf_counter() - start, steps
 
 
-def measure(name: str, make_env, num_envs: int, seconds: float, env_step_s: float = 0.0,
-            single_rate: float | None = None) -> None:  # fmt: skip
+def measure(
+    name: str, make_env, num_envs: int, seconds: float, env_step_s: float = 0.0, single_rate: float | None = None
+) -> None:
     for workers in WORKERS:
         start = time.perf_counter()
         with VecNavEnv(make_env, num_envs, num_workers=workers, seed=0) as env:
@@ -126,8 +128,13 @@ def nav_config(folder: Path, size: int):
     from policies.envs.nav_env import NavEnvConfig
     from scenekit.render.depth import DepthSensorSettings
 
-    return NavEnvConfig(scenes=(str(folder / "apartment.glb"),), navmesh_dir=str(folder / "navmeshes"), scene_up="y",
-                        depth=DepthSensorSettings(width=size, height=size, num_threads=1), pedestrians=0)
+    return NavEnvConfig(
+        scenes=(str(folder / "apartment.glb"),),
+        navmesh_dir=str(folder / "navmeshes"),
+        scene_up="y",
+        depth=DepthSensorSettings(width=size, height=size, num_threads=1),
+        pedestrians=0,
+    )
 
 
 def single_nav_env(config, seconds: float) -> float:
@@ -182,8 +189,9 @@ def main() -> None:
             start = time.perf_counter()
             rate = single_nav_env(config, args.seconds)  # builds the navmesh cache on the first size
             print(f"navenv_{size}px_single_env_steps_per_s: {rate:.1f}", flush=True)
-            measure(f"navenv_{size}px", NavFactory(config, args.nav_envs), args.nav_envs, args.seconds,
-                    single_rate=rate)
+            measure(
+                f"navenv_{size}px", NavFactory(config, args.nav_envs), args.nav_envs, args.seconds, single_rate=rate
+            )
     print(f"loadavg_1min_end: {os.getloadavg()[0]:.2f}")
 
 

@@ -8,8 +8,17 @@
 
 Imports scenekit only.
 """
+
 from crowd.collision import BACKENDS, CollisionCheck, CrowdError, PedestrianCollisions
 from crowd.pedestrians import ACTOR_SHAPES, START_POSITIONS, Crowd, CrowdSettings
 
-__all__ = ["ACTOR_SHAPES", "BACKENDS", "START_POSITIONS", "CollisionCheck", "Crowd", "CrowdError",
-           "CrowdSettings", "PedestrianCollisions"]
+__all__ = [
+    "ACTOR_SHAPES",
+    "BACKENDS",
+    "START_POSITIONS",
+    "CollisionCheck",
+    "Crowd",
+    "CrowdError",
+    "CrowdSettings",
+    "PedestrianCollisions",
+]

@@ -34,6 +34,7 @@ So ``backend="analytic"`` is the default and ``"fcl"`` the checked reference:
 ``tests/crowd/test_collision.py`` proves both agree to 1e-6 m (in practice ~1e-15) on
 random configurations, with and without overlaps and with no pedestrians.
 """
+
 from __future__ import annotations
 
 import math
@@ -82,8 +83,9 @@ def _positive(value, name: str, high: float) -> float:
 
 
 def _xy(value, name: str, shape: tuple) -> np.ndarray:
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == len(shape) \
-            and value.shape[-1] == 2:  # the per-step case (the env's own arrays): only the finiteness check
+    if (
+        type(value) is np.ndarray and value.dtype == np.float64 and value.ndim == len(shape) and value.shape[-1] == 2
+    ):  # the per-step case (the env's own arrays): only the finiteness check
         if not math.isfinite(np.add.reduce(value, axis=None)):
             raise CrowdError(f"{name} must be finite, got NaN or infinite values")
         return value
@@ -129,15 +131,22 @@ class PedestrianCollisions:
         arrays of the wrong shape.
     """
 
-    def __init__(self, agent_radius: float = LOCOBOT.radius, agent_height: float = LOCOBOT.height,
-                 collision_distance: float = COLLISION_DISTANCE, backend: str = "analytic"):
+    def __init__(
+        self,
+        agent_radius: float = LOCOBOT.radius,
+        agent_height: float = LOCOBOT.height,
+        collision_distance: float = COLLISION_DISTANCE,
+        backend: str = "analytic",
+    ):
         self.collision_distance = _positive(collision_distance, "collision_distance", 10.0)
         self.agent_radius = _positive(agent_radius, "agent_radius", 10.0)
         self.agent_height = _positive(agent_height, "agent_height", 5.0)
         if self.agent_radius >= self.collision_distance:
-            raise CrowdError(f"PedestrianCollisions.agent_radius ({self.agent_radius:g} m) must be below "
-                             f"collision_distance ({self.collision_distance:g} m): the pedestrian body "
-                             f"radius is their difference")
+            raise CrowdError(
+                f"PedestrianCollisions.agent_radius ({self.agent_radius:g} m) must be below "
+                f"collision_distance ({self.collision_distance:g} m): the pedestrian body "
+                f"radius is their difference"
+            )
         self.backend = check_choice("PedestrianCollisions", "backend", backend, BACKENDS, CrowdError)
         self._agent_xy = np.zeros(2)
         self._pedestrian_xy = np.zeros((0, 2))
@@ -146,16 +155,19 @@ class PedestrianCollisions:
         self.reset(0)
 
     @classmethod
-    def for_robot(cls, robot: RobotSpec = LOCOBOT, collision_distance: float = COLLISION_DISTANCE,
-                  backend: str = "analytic") -> PedestrianCollisions:
+    def for_robot(
+        cls, robot: RobotSpec = LOCOBOT, collision_distance: float = COLLISION_DISTANCE, backend: str = "analytic"
+    ) -> PedestrianCollisions:
         """The checker of ``robot``: its radius and height (meters) as the agent body."""
         if not isinstance(robot, RobotSpec):
             raise CrowdError(f"PedestrianCollisions.for_robot: expected a RobotSpec, got {type(robot).__name__}")
         return cls(robot.radius, robot.height, collision_distance, backend)
 
     def __repr__(self) -> str:
-        return (f"PedestrianCollisions(agent_radius={self.agent_radius:g}, agent_height={self.agent_height:g}, "
-                f"collision_distance={self.collision_distance:g}, backend={self.backend!r})")
+        return (
+            f"PedestrianCollisions(agent_radius={self.agent_radius:g}, agent_height={self.agent_height:g}, "
+            f"collision_distance={self.collision_distance:g}, backend={self.backend!r})"
+        )
 
     @property
     def pedestrian_radius(self) -> float:
@@ -243,8 +255,9 @@ class _FclBodies:
     def query(self) -> tuple[np.ndarray, bool]:
         """(n,) signed surface distances (exact for capsules) and the manager's collision flag."""
         fcl = self._fcl
-        surface = np.array([fcl.distance(self.agent, body, self.request, self.result)
-                            for body in self.pedestrians], dtype=np.float64)
+        surface = np.array(
+            [fcl.distance(self.agent, body, self.request, self.result) for body in self.pedestrians], dtype=np.float64
+        )
         if not self.pedestrians:
             return surface, False
         data = fcl.CollisionData()

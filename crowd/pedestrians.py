@@ -48,6 +48,7 @@ loop over pedestrians nor over the waypoints crossed within a step, leftover tim
 carried exactly, positions while turning are the waypoint itself (bit for bit), and a
 walk is clamped to its segment's duration, so a pedestrian never overshoots a waypoint.
 """
+
 from __future__ import annotations
 
 import math
@@ -69,13 +70,24 @@ START_POSITIONS = ("endpoint", "along_path")
 ACTOR_SHAPES = ("human", "cylinder")
 #: Float field -> (low, high) ranges of CrowdSettings (meters or factors; inclusive unless in _OPEN_LOW).
 _RANGES = {
-    "min_endpoint_distance": (0.0, 1000.0), "relax_factor": (0.0, 1.0),
-    "min_relaxed_distance": (0.0, 1000.0), "min_start_clearance": (0.0, 100.0),
-    "speed_factor_min": (0.0, 10.0), "speed_factor_max": (0.0, 10.0),
-    "human_height": (0.0, 5.0), "human_radius": (0.0, 2.0), "collision_distance": (0.0, 10.0),
+    "min_endpoint_distance": (0.0, 1000.0),
+    "relax_factor": (0.0, 1.0),
+    "min_relaxed_distance": (0.0, 1000.0),
+    "min_start_clearance": (0.0, 100.0),
+    "speed_factor_min": (0.0, 10.0),
+    "speed_factor_max": (0.0, 10.0),
+    "human_height": (0.0, 5.0),
+    "human_radius": (0.0, 2.0),
+    "collision_distance": (0.0, 10.0),
 }
-_OPEN_LOW = {"relax_factor", "speed_factor_min", "speed_factor_max", "human_height", "human_radius",
-             "collision_distance"}
+_OPEN_LOW = {
+    "relax_factor",
+    "speed_factor_min",
+    "speed_factor_max",
+    "human_height",
+    "human_radius",
+    "collision_distance",
+}
 #: Range of CrowdSettings.max_tries.
 _MAX_TRIES = (1, 100_000)
 _MIN_SEGMENT = 1e-6  # m; shorter path segments are merged away
@@ -137,17 +149,23 @@ class CrowdSettings:
 
     def __post_init__(self):
         for name, (low, high) in _RANGES.items():
-            value = check_real("CrowdSettings", name, getattr(self, name), low, high, CrowdError,
-                               low_open=name in _OPEN_LOW)
+            value = check_real(
+                "CrowdSettings", name, getattr(self, name), low, high, CrowdError, low_open=name in _OPEN_LOW
+            )
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "max_tries", check_int("CrowdSettings", "max_tries", self.max_tries, *_MAX_TRIES,
-                                                        CrowdError))
+        object.__setattr__(
+            self, "max_tries", check_int("CrowdSettings", "max_tries", self.max_tries, *_MAX_TRIES, CrowdError)
+        )
         if self.speed_factor_min > self.speed_factor_max:
-            raise CrowdError(f"CrowdSettings.speed_factor_min ({self.speed_factor_min:g}) must not exceed "
-                             f"speed_factor_max ({self.speed_factor_max:g})")
+            raise CrowdError(
+                f"CrowdSettings.speed_factor_min ({self.speed_factor_min:g}) must not exceed "
+                f"speed_factor_max ({self.speed_factor_max:g})"
+            )
         if self.min_relaxed_distance > self.min_endpoint_distance:
-            raise CrowdError(f"CrowdSettings.min_relaxed_distance ({self.min_relaxed_distance:g} m) must not "
-                             f"exceed min_endpoint_distance ({self.min_endpoint_distance:g} m)")
+            raise CrowdError(
+                f"CrowdSettings.min_relaxed_distance ({self.min_relaxed_distance:g} m) must not "
+                f"exceed min_endpoint_distance ({self.min_endpoint_distance:g} m)"
+            )
         for name, choices in (("start_position", START_POSITIONS), ("actor_shape", ACTOR_SHAPES)):
             check_choice("CrowdSettings", name, getattr(self, name), choices, CrowdError)
 
@@ -203,7 +221,7 @@ def _cycle(path: np.ndarray, speed: float, omega: float) -> np.ndarray:
     if len(path) < 2:
         row = np.zeros(_COLUMNS)
         row[_DUR] = np.inf
-        row[_P0:_P0 + 3] = path[0]
+        row[_P0 : _P0 + 3] = path[0]
         return row[None]
     seg = np.diff(path, axis=0)
     length = np.linalg.norm(seg, axis=1)
@@ -215,8 +233,8 @@ def _cycle(path: np.ndarray, speed: float, omega: float) -> np.ndarray:
     for m, (origin, vector, size, heading) in enumerate(legs):
         walk = np.zeros(_COLUMNS)
         walk[_T0], walk[_DUR], walk[_H0] = t, size / speed, heading
-        walk[_P0:_P0 + 3] = origin
-        walk[_VEL:_VEL + 3] = vector * (speed / size)
+        walk[_P0 : _P0 + 3] = origin
+        walk[_VEL : _VEL + 3] = vector * (speed / size)
         t += walk[_DUR]
         next_origin, _, _, next_heading = legs[(m + 1) % len(legs)]
         delta = float(_wrap(next_heading - heading))
@@ -225,7 +243,7 @@ def _cycle(path: np.ndarray, speed: float, omega: float) -> np.ndarray:
         turn = np.zeros(_COLUMNS)
         turn[_T0], turn[_DUR], turn[_H0] = t, abs(delta) / omega, heading
         turn[_RATE] = math.copysign(omega, delta)
-        turn[_P0:_P0 + 3] = next_origin  # the waypoint, exactly
+        turn[_P0 : _P0 + 3] = next_origin  # the waypoint, exactly
         t += turn[_DUR]
         rows += [walk, turn]
     return np.array(rows)
@@ -278,8 +296,9 @@ class Crowd:
             raise CrowdError(f"Crowd settings must be CrowdSettings, got {type(settings).__name__}")
         for attr in ("sample_navigable", "shortest_path", "island_of", "islands"):
             if not hasattr(navmesh, attr):
-                raise CrowdError(f"Crowd navmesh must be a scenekit NavMesh (no {attr!r}), "
-                                 f"got {type(navmesh).__name__}")
+                raise CrowdError(
+                    f"Crowd navmesh must be a scenekit NavMesh (no {attr!r}), got {type(navmesh).__name__}"
+                )
         self.navmesh = navmesh
         self.count = int(count)
         self.robot = robot
@@ -290,12 +309,10 @@ class Crowd:
         self._history = None
 
     def __repr__(self) -> str:
-        return (f"Crowd(navmesh={getattr(self.navmesh, 'scene_name', '?')!r}, count={self.count}, "
-                f"robot={self.robot!r})")
+        return f"Crowd(navmesh={getattr(self.navmesh, 'scene_name', '?')!r}, count={self.count}, robot={self.robot!r})"
 
     # ---------------------------------------------------------------- episode
-    def reset(self, rng: np.random.Generator, agent_start, island: int | None = None,
-              record: bool = False) -> None:
+    def reset(self, rng: np.random.Generator, agent_start, island: int | None = None, record: bool = False) -> None:
         """Draw this episode's pedestrians (module docstring) and put them at their starts.
 
         Parameters
@@ -322,14 +339,18 @@ class Crowd:
         except (TypeError, ValueError):
             start = None
         if start is None or start.shape != (3,) or not np.isfinite(start).all():
-            raise CrowdError(f"Crowd.reset: agent_start must be a finite (3,) point on the floor "
-                             f"(x, y, z meters), got {agent_start!r}")
+            raise CrowdError(
+                f"Crowd.reset: agent_start must be a finite (3,) point on the floor "
+                f"(x, y, z meters), got {agent_start!r}"
+            )
         islands = len(self.navmesh.islands)
         if island is None:
             island = int(self.navmesh.island_of(start))
             if island < 0:
-                raise CrowdError(f"Crowd.reset: agent_start {start.tolist()} is not navigable in navmesh "
-                                 f"{getattr(self.navmesh, 'scene_name', '')!r}; snap it or pass island=")
+                raise CrowdError(
+                    f"Crowd.reset: agent_start {start.tolist()} is not navigable in navmesh "
+                    f"{getattr(self.navmesh, 'scene_name', '')!r}; snap it or pass island="
+                )
         elif isinstance(island, bool) or not isinstance(island, (int, np.integer)) or not 0 <= island < islands:
             raise CrowdError(f"Crowd.reset: island must be an int in 0..{islands - 1} or None, got {island!r}")
         self.island = int(island)
@@ -393,8 +414,9 @@ class Crowd:
         speed = self.robot.max_linear_speed * self.speed_factors
         omega = self.robot.max_angular_speed * self.speed_factors
         tables = [_cycle(p, v, w) for p, v, w in zip(paths, speed, omega)]
-        self.cycle_periods = np.array([t[-1, _T0] + t[-1, _DUR] if len(p) >= 2 else 1.0
-                                       for t, p in zip(tables, paths)], dtype=np.float64)
+        self.cycle_periods = np.array(
+            [t[-1, _T0] + t[-1, _DUR] if len(p) >= 2 else 1.0 for t, p in zip(tables, paths)], dtype=np.float64
+        )
         sizes = np.array([len(t) for t in tables], dtype=np.int64)
         self._first = np.cumsum(sizes) - sizes  # (n,) first table row of each pedestrian
         self._last = self._first + sizes - 1
@@ -414,8 +436,7 @@ class Crowd:
     def _actor_parts(self, n: int) -> None:
         """Per-episode cylinder sizes of :meth:`actors`: ``HUMAN_PARTS`` of ``from_humans``, or one cylinder."""
         s = self.settings
-        parts = np.asarray(HUMAN_PARTS, dtype=np.float64) if s.actor_shape == "human" \
-            else np.array([[0.0, 1.0, 1.0]])
+        parts = np.asarray(HUMAN_PARTS, dtype=np.float64) if s.actor_shape == "human" else np.array([[0.0, 1.0, 1.0]])
         self._part_base = s.human_height * parts[:, 0]  # (p,) offset of each part above the floor
         self._part_height = np.tile(s.human_height * (parts[:, 1] - parts[:, 0]), n)  # (n p,)
         self._part_radius = np.tile(s.human_radius * parts[:, 2], n)
@@ -423,8 +444,12 @@ class Crowd:
     # ------------------------------------------------------------------ motion
     def step(self, dt: float) -> None:
         """Advance every pedestrian by ``dt`` seconds (> 0) of ping-pong motion (module docstring)."""
-        if not (isinstance(dt, (int, float, np.integer, np.floating)) and not isinstance(dt, bool)
-                and math.isfinite(dt) and dt > 0):
+        if not (
+            isinstance(dt, (int, float, np.integer, np.floating))
+            and not isinstance(dt, bool)
+            and math.isfinite(dt)
+            and dt > 0
+        ):
             raise CrowdError(f"Crowd.step: dt must be a finite number > 0 (seconds), got {dt!r}")
         if not self._ready:
             raise CrowdError("Crowd.step: call reset(rng, agent_start) first")
@@ -443,7 +468,7 @@ class Crowd:
         tau = self.phase - values[:, _T0]
         np.minimum(tau, values[:, _DUR], out=tau)  # never past the interval's end
         np.maximum(tau, 0.0, out=tau)
-        self.positions = values[:, _P0:_P0 + 3] + values[:, _VEL:_VEL + 3] * tau[:, None]
+        self.positions = values[:, _P0 : _P0 + 3] + values[:, _VEL : _VEL + 3] * tau[:, None]
         self._heading_terms = (values[:, _H0], values[:, _RATE], tau)  # headings on demand
 
     @property
@@ -480,8 +505,9 @@ class Crowd:
             xy = np.repeat(xy, parts, axis=0)
             base = (base[:, None] + self._part_base).ravel()
         # positions come from the crowd's own finite tables, sizes from the checked settings
-        return ActorSet.unchecked(cylinder_xy=xy, cylinder_base_z=base, cylinder_height=self._part_height,
-                                  cylinder_radius=self._part_radius)
+        return ActorSet.unchecked(
+            cylinder_xy=xy, cylinder_base_z=base, cylinder_height=self._part_height, cylinder_radius=self._part_radius
+        )
 
     def collision_checker(self, backend: str = "analytic") -> PedestrianCollisions:
         """A :class:`~crowd.collision.PedestrianCollisions` for the crowd's robot, sized to ``count``.

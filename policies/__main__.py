@@ -1,4 +1,5 @@
 """``python -m policies ...`` (and ``torchrun -m policies train ...``): the ``policies`` command line."""
+
 import sys
 
 from policies.cli import main

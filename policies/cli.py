@@ -13,6 +13,7 @@ network built); a bad one ends with one line ``policies: error: ...`` and exit s
 and multi-node: ``torchrun --nproc_per_node=K -m policies train ...`` (``--device cuda``: one GPU
 per process; CPU processes use gloo).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -82,26 +83,39 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--num-train-scenes", type=_int_at_least(1), help="train on the first K scenes of the split")
     p.add_argument("--workers", type=_int_at_least(0), help="environment processes (0: in this process)")
     p.add_argument("--depth-size", type=_int_at_least(1), help="depth frame side in pixels (cpu 64, paper 128)")
-    p.add_argument("--threads", type=_int_at_least(1), help="torch threads of the learner (default: cores - workers in rollouts, all in updates)")
+    p.add_argument(
+        "--threads",
+        type=_int_at_least(1),
+        help="torch threads of the learner (default: cores - workers in rollouts, all in updates)",
+    )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default cpu)")
-    p.add_argument("--precision", help="encoder arithmetic: fp32 (default), bf16, or auto (bf16 where the "
-                                       "device has it natively)")
+    p.add_argument(
+        "--precision", help="encoder arithmetic: fp32 (default), bf16, or auto (bf16 where the device has it natively)"
+    )
     p.add_argument("--checkpoint-every", type=_int_at_least(1), help="updates between checkpoints (cpu 10, paper 50)")
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
     p.add_argument("--data-dir", help="generated scenes and navmesh caches (default runs/data)")
-    p.add_argument("--max-minutes", type=_positive_float,
-                   help="stop at the first checkpoint after this many minutes (one process only)")
+    p.add_argument(
+        "--max-minutes",
+        type=_positive_float,
+        help="stop at the first checkpoint after this many minutes (one process only)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
-    for name, text in (("eval", "evaluate a checkpoint or a baseline deterministically on fixed episodes"),
-                       ("select", "evaluate every checkpoint of a run and pick the best (writes RUN/selected.json)")):
+    for name, text in (
+        ("eval", "evaluate a checkpoint or a baseline deterministically on fixed episodes"),
+        ("select", "evaluate every checkpoint of a run and pick the best (writes RUN/selected.json)"),
+    ):
         p = sub.add_parser(name, help=text)
         if name == "eval":
             p.add_argument("target", nargs="?", help="run folder or checkpoint file (omit with --baseline)")
             p.add_argument("--baseline", help="random or forward instead of a trained policy")
             p.add_argument("--split", help="split to evaluate on (default val)")
-            p.add_argument("--checkpoint", default="auto",
-                           help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX")
+            p.add_argument(
+                "--checkpoint",
+                default="auto",
+                help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX",
+            )
             p.add_argument("--out", help="output folder (default RUN/eval/SPLIT-CHECKPOINT)")
             p.add_argument("--plots", type=_int_at_least(0), default=4, help="episodes drawn (default 4)")
             p.add_argument("--depth-size", type=_int_at_least(36), help="depth frame side of a baseline (default 64)")
@@ -139,11 +153,26 @@ def run_config_of(args: argparse.Namespace):
     elif args.config is not None:
         base = read_yaml(args.config)
     base.pop("resolved", None)
-    flags = {"task": args.task, "scenes": args.scenes, "split": args.split, "augment": args.augment,
-             "preset": args.preset, "num_train_scenes": args.num_train_scenes, "workers": args.workers,
-             "depth_size": args.depth_size, "data_dir": args.data_dir, "learner_threads": args.threads}  # fmt: skip
-    train = {"total_steps": args.steps, "num_envs": args.envs, "seed": args.seed, "out_dir": args.out,
-             "device": args.device, "checkpoint_every": args.checkpoint_every}  # fmt: skip
+    flags = {
+        "task": args.task,
+        "scenes": args.scenes,
+        "split": args.split,
+        "augment": args.augment,
+        "preset": args.preset,
+        "num_train_scenes": args.num_train_scenes,
+        "workers": args.workers,
+        "depth_size": args.depth_size,
+        "data_dir": args.data_dir,
+        "learner_threads": args.threads,
+    }
+    train = {
+        "total_steps": args.steps,
+        "num_envs": args.envs,
+        "seed": args.seed,
+        "out_dir": args.out,
+        "device": args.device,
+        "checkpoint_every": args.checkpoint_every,
+    }
     overrides = {k: v for k, v in flags.items() if v is not None}
     overrides["train"] = {k: v for k, v in train.items() if v is not None}
     preset = args.preset or base.get("preset") or "cpu"
@@ -222,8 +251,10 @@ def cmd_select(args: argparse.Namespace) -> int:
 
     request = EvalRequest.from_args(args, select=True)
     selected = run_selection(request)
-    print(f"selected {selected['checkpoint']} on {selected['split']}: success {selected['success']:.3f}, "
-          f"SPL {selected['spl']:.3f} -> {Path(request.run_dir) / 'selected.json'}")
+    print(
+        f"selected {selected['checkpoint']} on {selected['split']}: success {selected['success']:.3f}, "
+        f"SPL {selected['spl']:.3f} -> {Path(request.run_dir) / 'selected.json'}"
+    )
     return 0
 
 

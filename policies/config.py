@@ -28,6 +28,7 @@
 Unknown keys and wrong types raise :class:`policies.errors.ConfigError` naming the key and the valid
 choices. ``TrainConfig.to_rsl_rl_dict()`` derives the rsl-rl runner dict (:mod:`policies.train`).
 """
+
 from __future__ import annotations
 
 import copy
@@ -60,18 +61,28 @@ OBS_GROUPS = ("depth", "state")
 
 PRESETS = {
     "cpu": {
-        "model": {"encoder": "nature_cnn", "encoder_width": 32, "visual_features": 256,
-                  "rnn_hidden_dim": 256, "rnn_num_layers": 1},
+        "model": {
+            "encoder": "nature_cnn",
+            "encoder_width": 32,
+            "visual_features": 256,
+            "rnn_hidden_dim": 256,
+            "rnn_num_layers": 1,
+        },
         "run": {"depth_size": 64, "workers": 2},
         "train": {"num_envs": 16, "checkpoint_every": 10, "total_steps": 5_000_000, "log_interval": 0},
     },
     "paper": {
-        "model": {"encoder": "resnet18", "encoder_width": 32, "visual_features": 512,
-                  "rnn_hidden_dim": 512, "rnn_num_layers": 2},
+        "model": {
+            "encoder": "resnet18",
+            "encoder_width": 32,
+            "visual_features": 512,
+            "rnn_hidden_dim": 512,
+            "rnn_num_layers": 2,
+        },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
     },
-}  # fmt: skip
+}
 """The presets: ``model`` the :class:`ModelConfig` sizes, ``run`` / ``train`` the :class:`RunConfig`
 and :class:`TrainConfig` fields the preset decides unless given (``workers`` None: one per CPU core,
 at most ``num_envs``). "paper": the paper's network (ResNet-18 GroupNorm + 2-layer LSTM 512) and
@@ -215,9 +226,13 @@ class TrainConfig:
         for name in ("seed", "log_interval"):
             _expect(self, name, getattr(self, name) >= 0, "an int >= 0")
         _expect(self, "device", re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None, "'cpu', 'cuda' or 'cuda:N'")
-        _expect(self, "num_envs", self.num_envs % self.ppo.num_mini_batches == 0,
-                f"a multiple of ppo.num_mini_batches ({self.ppo.num_mini_batches}): rsl-rl splits "
-                "minibatches by environment and would drop the remainder")  # fmt: skip
+        _expect(
+            self,
+            "num_envs",
+            self.num_envs % self.ppo.num_mini_batches == 0,
+            f"a multiple of ppo.num_mini_batches ({self.ppo.num_mini_batches}): rsl-rl splits "
+            "minibatches by environment and would drop the remainder",
+        )
 
     @classmethod
     def from_dict(cls, data: Mapping) -> TrainConfig:
@@ -256,11 +271,14 @@ class TrainConfig:
             "log_interval": self.log_interval,
             "obs_groups": {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)},
             "algorithm": {"class_name": "policies.train.ppo:SharedEncoderPPO", "optimizer": "adam", **ppo},
-            "actor": {"class_name": "policies.models.actor_critic:DepthLSTMModel", **self.model.model_kwargs(),
-                      "seed": derive_seed(self.seed, rank)},
+            "actor": {
+                "class_name": "policies.models.actor_critic:DepthLSTMModel",
+                **self.model.model_kwargs(),
+                "seed": derive_seed(self.seed, rank),
+            },
             "critic": {"class_name": "policies.models.actor_critic:SharedCritic"},
             "logger": "tensorboard",
-        }  # fmt: skip
+        }
 
 
 def _from_dict(cls: type, data: object, where: str) -> object:
@@ -351,8 +369,9 @@ class RunConfig:
         if self.preset not in PRESETS:
             raise ConfigError(f"unknown preset {self.preset!r}; valid presets: {sorted(PRESETS)}")
         if self.train.model.preset != self.preset:
-            raise ConfigError(f"preset {self.preset!r} but train.model.preset is {self.train.model.preset!r}; "
-                              "give one preset")  # fmt: skip
+            raise ConfigError(
+                f"preset {self.preset!r} but train.model.preset is {self.train.model.preset!r}; give one preset"
+            )
         for name in ("scenes", "split", "augment", "data_dir"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ConfigError(f"RunConfig.{name}: expected a non-empty string, got {getattr(self, name)!r}")
@@ -366,8 +385,10 @@ class RunConfig:
         self.augment = str(stack)
         seen = stack.image.output_shape((1, self.depth_size, self.depth_size))[1:]
         if min(seen) < MIN_DEPTH_SIZE:
-            raise ConfigError(f"depth_size {self.depth_size} with augment {self.augment!r}: the encoder would see "
-                              f"{seen[0]}x{seen[1]} frames, below {MIN_DEPTH_SIZE}x{MIN_DEPTH_SIZE}; use a larger depth_size")
+            raise ConfigError(
+                f"depth_size {self.depth_size} with augment {self.augment!r}: the encoder would see "
+                f"{seen[0]}x{seen[1]} frames, below {MIN_DEPTH_SIZE}x{MIN_DEPTH_SIZE}; use a larger depth_size"
+            )
 
     def augment_stack(self):
         """The parsed augmentation (``augment.AugmentStack``; curricula span ``train.total_steps``)."""
@@ -376,8 +397,10 @@ class RunConfig:
         try:
             return parse_stack(self.augment, total_steps=self.train.total_steps)
         except AugmentSpecError as error:
-            raise ConfigError(str(error).splitlines()[0] + " (valid: none, crop[:F], cutout[:MIN-MAX], dyn:N, "
-                              "dyn:A-B, joined with '+')") from None  # fmt: skip
+            raise ConfigError(
+                str(error).splitlines()[0] + " (valid: none, crop[:F], cutout[:MIN-MAX], dyn:N, "
+                "dyn:A-B, joined with '+')"
+            ) from None
 
     @classmethod
     def from_dict(cls, data: Mapping) -> RunConfig:
@@ -421,8 +444,16 @@ class RunConfig:
         return (max(1, cores - self.workers) if self.workers else cores), cores
 
 
-RESUMABLE_FIELDS = ("total_steps", "checkpoint_every", "device", "log_interval", "workers", "learner_threads",
-                    "data_dir", "out_dir")
+RESUMABLE_FIELDS = (
+    "total_steps",
+    "checkpoint_every",
+    "device",
+    "log_interval",
+    "workers",
+    "learner_threads",
+    "data_dir",
+    "out_dir",
+)
 """RunConfig / TrainConfig fields that may change when a run resumes; every other must stay as stored."""
 
 
@@ -433,8 +464,10 @@ def changed_on_resume(stored: RunConfig, config: RunConfig, where: str | Path = 
     changed = [k for k in old if k not in RESUMABLE_FIELDS and k != "train" and old[k] != new[k]]
     changed += [f"train.{k}" for k in old["train"] if k not in RESUMABLE_FIELDS and old["train"][k] != new["train"][k]]
     if changed:
-        raise ConfigError(f"--resume: {', '.join(changed)} differ from {where}; only "
-                          f"{', '.join(RESUMABLE_FIELDS)} may change when resuming")  # fmt: skip
+        raise ConfigError(
+            f"--resume: {', '.join(changed)} differ from {where}; only "
+            f"{', '.join(RESUMABLE_FIELDS)} may change when resuming"
+        )
 
 
 def read_yaml(path: str | Path) -> dict:

@@ -3,6 +3,7 @@
 Both end ``policies ...`` with one line ``policies: error: MESSAGE`` and exit status 2; other
 dynnav errors (a bad mesh, a failed episode) exit with 1 (``policies.cli.main``).
 """
+
 from __future__ import annotations
 
 __all__ = ["ConfigError", "UsageError"]

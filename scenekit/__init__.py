@@ -10,23 +10,52 @@ cache), :mod:`scenekit.render` (depth sensor, actors), :mod:`scenekit.procgen` (
 apartments, dataset cards), :mod:`scenekit.episodes` (PointNav json.gz), :mod:`scenekit.robot`,
 :mod:`scenekit.seeding`, :mod:`scenekit.settings`, :mod:`scenekit.topdown`, :mod:`scenekit.cli`.
 """
-from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, load_episodes, save_episodes
+
+from scenekit.episodes import (
+    EpisodeError,
+    EpisodeSettings,
+    PointNavEpisode,
+    generate_episodes,
+    load_episodes,
+    save_episodes,
+)
 from scenekit.navmesh import NavMesh, NavMeshError, NavMeshSettings, build_navmesh
 from scenekit.procgen import DatasetCardError, FloorPlanError, ProcgenError
 from scenekit.robot import LOCOBOT, RobotError, RobotSpec
 from scenekit.scene import Scene, SceneError, load_scene
 
 __all__ = [
-    "Scene", "SceneError", "load_scene",
-    "NavMesh", "NavMeshError", "NavMeshSettings", "build_navmesh",
-    "EpisodeError", "EpisodeSettings", "PointNavEpisode", "generate_episodes", "load_episodes", "save_episodes",
-    "LOCOBOT", "RobotError", "RobotSpec", "ProcgenError", "FloorPlanError", "DatasetCardError",
-    "DepthSensor", "DepthSensorSettings", "DepthSensorError", "DepthSource", "ActorSet",
+    "Scene",
+    "SceneError",
+    "load_scene",
+    "NavMesh",
+    "NavMeshError",
+    "NavMeshSettings",
+    "build_navmesh",
+    "EpisodeError",
+    "EpisodeSettings",
+    "PointNavEpisode",
+    "generate_episodes",
+    "load_episodes",
+    "save_episodes",
+    "LOCOBOT",
+    "RobotError",
+    "RobotSpec",
+    "ProcgenError",
+    "FloorPlanError",
+    "DatasetCardError",
+    "DepthSensor",
+    "DepthSensorSettings",
+    "DepthSensorError",
+    "DepthSource",
+    "ActorSet",
 ]
 
 _LAZY = {
-    "DepthSensor": "scenekit.render.depth", "DepthSensorSettings": "scenekit.render.depth",
-    "DepthSource": "scenekit.render.depth", "DepthSensorError": "scenekit.render.depth",
+    "DepthSensor": "scenekit.render.depth",
+    "DepthSensorSettings": "scenekit.render.depth",
+    "DepthSource": "scenekit.render.depth",
+    "DepthSensorError": "scenekit.render.depth",
     "ActorSet": "scenekit.render.actors",
 }
 

@@ -3,6 +3,7 @@
 Every command reports bad input as one line ``scenekit: error: ...`` and exit
 status 2 (usage) or 1 (a file failed), never a traceback.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,12 +36,19 @@ def cmd_build_navmesh(args) -> int:
     from scenekit.navmesh.cache import build_navmeshes
 
     results = build_navmeshes(
-        args.scans, settings=_settings(args), out_dir=args.out, up=args.up, scale=args.scale,
-        workers=args.workers, progress=not args.quiet,
+        args.scans,
+        settings=_settings(args),
+        out_dir=args.out,
+        up=args.up,
+        scale=args.scale,
+        workers=args.workers,
+        progress=not args.quiet,
     )
     if not results:
-        print(f"scenekit: no mesh files ({', '.join(('.glb', '.gltf', '.obj', '.ply', '.stl'))}) under {args.scans}",
-              file=sys.stderr)
+        print(
+            f"scenekit: no mesh files ({', '.join(('.glb', '.gltf', '.obj', '.ply', '.stl'))}) under {args.scans}",
+            file=sys.stderr,
+        )
         return 1
     rows = [("scene", "triangles", "navigable m^2", "islands", "seconds")]
     for r in results:
@@ -122,8 +130,8 @@ def cmd_generate(args) -> int:
 def cmd_episodes(args) -> int:
     from tqdm import tqdm
 
-    from scenekit.navmesh.cache import ensure_navmesh, find_meshes
     from scenekit.episodes import EpisodeSettings, generate_episodes, save_episodes
+    from scenekit.navmesh.cache import ensure_navmesh, find_meshes
     from scenekit.seeding import episode_generation_rng
 
     root = Path(args.scenes)
@@ -133,8 +141,9 @@ def cmd_episodes(args) -> int:
     settings = EpisodeSettings(min_geodesic=args.min_geodesic, max_geodesic=args.max_geodesic)
     episodes = []
     for path in tqdm(paths, desc="episodes", unit="scene", disable=args.quiet):
-        _, navmesh = ensure_navmesh(path, settings=_settings(args), cache_dir=args.navmesh_dir,
-                                    up=args.up, scale=args.scale)
+        _, navmesh = ensure_navmesh(
+            path, settings=_settings(args), cache_dir=args.navmesh_dir, up=args.up, scale=args.scale
+        )
         scene_id = str(path.relative_to(root)) if root.is_dir() else path.name
         rng = episode_generation_rng(args.seed, scene_id)
         episodes += generate_episodes(navmesh, scene_id, args.per_scene, rng, settings, first_id=len(episodes))

@@ -18,6 +18,7 @@ euclidean ratio r is below 1.1 is kept only with probability 20 (r - 0.98)^2
 (so most straight-line episodes are dropped); the start's island radius is at
 least 1.5 m; uniform random start yaw.
 """
+
 from __future__ import annotations
 
 import gzip
@@ -69,11 +70,24 @@ class EpisodeSettings:
 
     def __post_init__(self):
         # (name, low, low end open): meters except the ratio; no upper bound
-        for name, low, low_open in (("min_geodesic", 0.0, False), ("max_geodesic", 0.0, False),
-                                    ("max_height_difference", 0.0, False), ("ratio_threshold", 1.0, False),
-                                    ("min_island_radius", 0.0, False), ("goal_radius", 0.0, True)):
-            check_real("EpisodeSettings", name, getattr(self, name), low, math.inf, EpisodeError,
-                       low_open=low_open, high_open=True)
+        for name, low, low_open in (
+            ("min_geodesic", 0.0, False),
+            ("max_geodesic", 0.0, False),
+            ("max_height_difference", 0.0, False),
+            ("ratio_threshold", 1.0, False),
+            ("min_island_radius", 0.0, False),
+            ("goal_radius", 0.0, True),
+        ):
+            check_real(
+                "EpisodeSettings",
+                name,
+                getattr(self, name),
+                low,
+                math.inf,
+                EpisodeError,
+                low_open=low_open,
+                high_open=True,
+            )
         for name in ("retries_per_goal", "max_attempts_per_episode"):
             check_int("EpisodeSettings", name, getattr(self, name), 1, math.inf, EpisodeError)
         if not self.min_geodesic < self.max_geodesic:
@@ -129,8 +143,10 @@ class PointNavEpisode:
             and self.start_yaw == other.start_yaw
             and np.array_equal(self.goal_position, other.goal_position)
             and self.goal_radius == other.goal_radius
-            and (self.geodesic_distance == other.geodesic_distance
-                 or (math.isnan(self.geodesic_distance) and math.isnan(other.geodesic_distance)))
+            and (
+                self.geodesic_distance == other.geodesic_distance
+                or (math.isnan(self.geodesic_distance) and math.isnan(other.geodesic_distance))
+            )
         )
 
 
@@ -173,14 +189,16 @@ def episodes_to_dict(episodes: list[PointNavEpisode]) -> dict:
     for ep in episodes:
         info = dict(ep.info)
         info["geodesic_distance"] = float(ep.geodesic_distance)
-        out.append({
-            "episode_id": str(ep.episode_id),
-            "scene_id": ep.scene_id,
-            "start_position": world_to_habitat(ep.start_position),
-            "start_rotation": yaw_to_habitat_rotation(ep.start_yaw),
-            "goals": [{"position": world_to_habitat(ep.goal_position), "radius": float(ep.goal_radius)}],
-            "info": info,
-        })
+        out.append(
+            {
+                "episode_id": str(ep.episode_id),
+                "scene_id": ep.scene_id,
+                "start_position": world_to_habitat(ep.start_position),
+                "start_rotation": yaw_to_habitat_rotation(ep.start_yaw),
+                "goals": [{"position": world_to_habitat(ep.goal_position), "radius": float(ep.goal_radius)}],
+                "info": info,
+            }
+        )
     return {"episodes": out}
 
 
@@ -229,16 +247,18 @@ def load_episodes(path: str | Path) -> list[PointNavEpisode]:
                 raise EpisodeError(f"{where}: has no goals")
             info = dict(raw.get("info") or {})
             geodesic = float(info.pop("geodesic_distance", float("nan")))
-            episodes.append(PointNavEpisode(
-                episode_id=str(raw["episode_id"]),
-                scene_id=str(raw["scene_id"]),
-                start_position=habitat_to_world(raw["start_position"]),
-                start_yaw=habitat_rotation_to_yaw(raw["start_rotation"]),
-                goal_position=habitat_to_world(goals[0]["position"]),
-                goal_radius=float(goals[0].get("radius") or 0.2),
-                geodesic_distance=geodesic,
-                info=info,
-            ))
+            episodes.append(
+                PointNavEpisode(
+                    episode_id=str(raw["episode_id"]),
+                    scene_id=str(raw["scene_id"]),
+                    start_position=habitat_to_world(raw["start_position"]),
+                    start_yaw=habitat_rotation_to_yaw(raw["start_rotation"]),
+                    goal_position=habitat_to_world(goals[0]["position"]),
+                    goal_radius=float(goals[0].get("radius") or 0.2),
+                    geodesic_distance=geodesic,
+                    info=info,
+                )
+            )
         except EpisodeError:
             raise
         except (KeyError, TypeError, ValueError, IndexError) as exc:
@@ -307,15 +327,17 @@ def generate_episodes(
             if geodesic is None:
                 continue
             yaw = float(rng.uniform(0.0, 2.0 * math.pi))
-            episodes.append(PointNavEpisode(
-                episode_id=str(first_id + len(episodes)),
-                scene_id=scene_id,
-                start_position=np.asarray(start, dtype=np.float64),
-                start_yaw=yaw,
-                goal_position=np.asarray(goal, dtype=np.float64),
-                goal_radius=settings.goal_radius,
-                geodesic_distance=float(geodesic),
-            ))
+            episodes.append(
+                PointNavEpisode(
+                    episode_id=str(first_id + len(episodes)),
+                    scene_id=scene_id,
+                    start_position=np.asarray(start, dtype=np.float64),
+                    start_yaw=yaw,
+                    goal_position=np.asarray(goal, dtype=np.float64),
+                    goal_radius=settings.goal_radius,
+                    geodesic_distance=float(geodesic),
+                )
+            )
             break
     return episodes
 

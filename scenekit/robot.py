@@ -6,6 +6,7 @@ so a different robot is one object, not six defaults to keep in step.
 
 Frames: the camera mount is given in the robot's base frame (z up, x forward, right-handed).
 """
+
 from __future__ import annotations
 
 import math
@@ -48,10 +49,14 @@ class RobotSpec:
 
     def __post_init__(self) -> None:
         for name, low, high, low_open in (
-            ("radius", 0, 5, True), ("height", 0, 5, True), ("max_linear_speed", 0, 5, True),
-            ("max_angular_speed", 0, 2 * math.pi, True), ("mass", 0, 1000, True),
-            ("camera_height", 0, 5, True), ("camera_pitch_deg", -89, 89, False),
-        ):  # fmt: skip
+            ("radius", 0, 5, True),
+            ("height", 0, 5, True),
+            ("max_linear_speed", 0, 5, True),
+            ("max_angular_speed", 0, 2 * math.pi, True),
+            ("mass", 0, 1000, True),
+            ("camera_height", 0, 5, True),
+            ("camera_pitch_deg", -89, 89, False),
+        ):
             value = check_real("RobotSpec", name, getattr(self, name), low, high, RobotError, low_open=low_open)
             object.__setattr__(self, name, value)
 

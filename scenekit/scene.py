@@ -28,6 +28,7 @@ extent decides: above 5,000 units the file is taken as millimeters (x0.001),
 above 500 units as centimeters (x0.01), else meters. After scaling, a largest
 extent under 0.5 m or over 10 km is rejected as absurd.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -175,8 +176,7 @@ def load_scene(path: str | Path, up: str = "auto", scale: float | None = None) -
     suffix = path.suffix.lower()
     if suffix not in SUPPORTED_SUFFIXES:
         raise SceneError(
-            f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; "
-            f"supported: {', '.join(SUPPORTED_SUFFIXES)}"
+            f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}"
         )
     vertices, faces = _read_flat(path)
     _check_arrays(vertices, faces, str(path))
@@ -249,12 +249,7 @@ def _clean(vertices: np.ndarray, faces: np.ndarray, label: str) -> tuple[np.ndar
     # degenerate: repeated index or (near) zero area
     tri = vertices[faces]
     area2 = np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    keep = (
-        (faces[:, 0] != faces[:, 1])
-        & (faces[:, 1] != faces[:, 2])
-        & (faces[:, 0] != faces[:, 2])
-        & (area2 > 1e-12)
-    )
+    keep = (faces[:, 0] != faces[:, 1]) & (faces[:, 1] != faces[:, 2]) & (faces[:, 0] != faces[:, 2]) & (area2 > 1e-12)
     faces = faces[keep]
     # duplicates regardless of winding
     if len(faces):

@@ -7,6 +7,7 @@ is fixed: changing one changes every seeded result that depends on it.
 
 (scenekit is the bottom of the package graph, so crowd and policies take their seeds from here.)
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -14,10 +15,20 @@ import hashlib
 import numpy as np
 
 __all__ = [
-    "ENVIRONMENT_STREAM", "EPISODE_STREAMS", "dataset_split_rng", "derive_seed", "environment_seed",
-    "episode_generation_rng", "episode_stream_rng", "env_shard_seed", "evaluation_episode_seed",
-    "procgen_scene_seed", "scene_schedule_rng", "scene_sequence", "training_episode_seed",
-]  # fmt: skip
+    "ENVIRONMENT_STREAM",
+    "EPISODE_STREAMS",
+    "dataset_split_rng",
+    "derive_seed",
+    "environment_seed",
+    "episode_generation_rng",
+    "episode_stream_rng",
+    "env_shard_seed",
+    "evaluation_episode_seed",
+    "procgen_scene_seed",
+    "scene_schedule_rng",
+    "scene_sequence",
+    "training_episode_seed",
+]
 
 ENVIRONMENT_STREAM = 7919
 """Key that separates a run's environment seeds from its weight / action-noise seeds."""

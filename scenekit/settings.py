@@ -13,6 +13,7 @@ bad value fails the same way everywhere: ``RobotSpec.radius: expected a number i
 
 (scenekit is the bottom of the package graph, so crowd and policies use it from here.)
 """
+
 from __future__ import annotations
 
 import math
@@ -24,8 +25,9 @@ import numpy as np
 __all__ = ["check_choice", "check_int", "check_real", "checked_keys"]
 
 
-def checked_keys(values: object, cls: type, error: type[Exception], where: str | None = None,
-                 extra: Collection[str] = ()) -> dict:  # fmt: skip
+def checked_keys(
+    values: object, cls: type, error: type[Exception], where: str | None = None, extra: Collection[str] = ()
+) -> dict:
     """``dict(values)`` if ``values`` is a mapping whose keys are all fields of dataclass ``cls``.
 
     Parameters
@@ -61,8 +63,16 @@ def check_int(owner: str, name: str, value: object, low: int, high: int | float,
     return int(value)
 
 
-def check_real(owner: str, name: str, value: object, low: float, high: float, error: type[Exception],
-               low_open: bool = False, high_open: bool = False) -> float:  # fmt: skip
+def check_real(
+    owner: str,
+    name: str,
+    value: object,
+    low: float,
+    high: float,
+    error: type[Exception],
+    low_open: bool = False,
+    high_open: bool = False,
+) -> float:
     """``float(value)`` if ``value`` is a finite number (not a bool) in the interval from low to high.
 
     ``low_open`` / ``high_open`` exclude the ends. Raises ``error("OWNER.NAME: expected a number

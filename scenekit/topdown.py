@@ -4,16 +4,26 @@ The image looks straight down the world -z axis with +x to the right and +y up.
 Where several layers share a column (a bridge over a floor) the highest navigable
 layer is shown, as seen from above.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 #: Island colors (RGB), island k uses entry k % len.
-ISLAND_COLORS = np.array([
-    [196, 222, 242], [200, 236, 196], [246, 222, 190], [226, 204, 238], [246, 238, 180],
-    [190, 232, 228], [238, 200, 208], [214, 214, 214],
-], dtype=np.uint8)
+ISLAND_COLORS = np.array(
+    [
+        [196, 222, 242],
+        [200, 236, 196],
+        [246, 222, 190],
+        [226, 204, 238],
+        [246, 238, 180],
+        [190, 232, 228],
+        [238, 200, 208],
+        [214, 214, 214],
+    ],
+    dtype=np.uint8,
+)
 OBSTACLE_COLOR = (48, 52, 60)
 START_COLOR = (30, 160, 60)
 GOAL_COLOR = (220, 40, 40)
@@ -70,6 +80,6 @@ def render_topdown(navmesh, start=None, goal=None, path=None, pixels_per_meter: 
         draw.line(to_px(path), fill=PATH_COLOR, width=max(2, int(0.06 * pixels_per_meter)))
     for point, color in ((start, START_COLOR), (goal, GOAL_COLOR)):
         if point is not None:
-            (u, v), = to_px(point)
+            ((u, v),) = to_px(point)
             draw.ellipse([u - radius, v - radius, u + radius, v + radius], fill=color, outline=(0, 0, 0))
     return image

@@ -1,4 +1,5 @@
 """Shared fixtures: where the real test meshes live."""
+
 from pathlib import Path
 
 import pytest

@@ -1,4 +1,5 @@
 """Mesh builders shared by the tests: quads, boxes and box scenes on disk (z up, meters)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,8 +25,9 @@ def box(lo, hi) -> tuple[np.ndarray, np.ndarray]:
 def scene_of(*parts, name: str = "test") -> Scene:
     """One :class:`~scenekit.scene.Scene` from (vertices, faces) parts such as :func:`quad` and :func:`box`."""
     offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
-    return Scene.from_arrays(np.concatenate([v for v, _ in parts]),
-                             np.concatenate([f + o for (_, f), o in zip(parts, offsets)]), name=name)
+    return Scene.from_arrays(
+        np.concatenate([v for v, _ in parts]), np.concatenate([f + o for (_, f), o in zip(parts, offsets)]), name=name
+    )
 
 
 def write_boxes(path, boxes) -> str:

@@ -9,6 +9,7 @@
 
 Every step is a ``policies`` command, printed before it runs, so each can be repeated by hand.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -56,34 +57,91 @@ def main(argv: list[str] | None = None) -> int:
     print(f"dynnav demo -> {out}  ({os.cpu_count()} CPU cores)", flush=True)
 
     budget = ["--steps", str(args.steps)] if args.steps else ["--max-minutes", str(args.minutes), "--steps", "1e9"]
-    train = ["train", "--task", "pointnav", "--scenes", "procgen-mini", "--split", "train", "--augment", "dyn:6",
-             "--preset", "cpu", "--envs", str(args.envs), "--depth-size", str(args.depth_size), "--workers",
-             str(args.workers), "--seed", "0", "--checkpoint-every", str(args.checkpoint_every), "--data-dir",
-             str(data), "--out", str(run_dir), *budget, *(["--config", args.config] if args.config else [])]  # fmt: skip
+    train = [
+        "train",
+        "--task",
+        "pointnav",
+        "--scenes",
+        "procgen-mini",
+        "--split",
+        "train",
+        "--augment",
+        "dyn:6",
+        "--preset",
+        "cpu",
+        "--envs",
+        str(args.envs),
+        "--depth-size",
+        str(args.depth_size),
+        "--workers",
+        str(args.workers),
+        "--seed",
+        "0",
+        "--checkpoint-every",
+        str(args.checkpoint_every),
+        "--data-dir",
+        str(data),
+        "--out",
+        str(run_dir),
+        *budget,
+        *(["--config", args.config] if args.config else []),
+    ]
     train_seconds = run(train, commands)
 
-    common = ["--split", "val", "--episodes", str(args.episodes), "--workers", str(args.workers), "--seed", "0",
-              "--data-dir", str(data), "--quiet"]  # fmt: skip
-    eval_seconds = run(["eval", str(run_dir), "--checkpoint", "latest", "--out", str(out / "eval-agent"), *common],
-                       commands)  # fmt: skip
+    common = [
+        "--split",
+        "val",
+        "--episodes",
+        str(args.episodes),
+        "--workers",
+        str(args.workers),
+        "--seed",
+        "0",
+        "--data-dir",
+        str(data),
+        "--quiet",
+    ]
+    eval_seconds = run(
+        ["eval", str(run_dir), "--checkpoint", "latest", "--out", str(out / "eval-agent"), *common], commands
+    )
     for baseline in ("random", "forward"):
-        eval_seconds += run(["eval", "--baseline", baseline, "--scenes", "procgen-mini", "--depth-size",
-                             str(args.depth_size), "--plots", "1", "--out", str(out / f"eval-{baseline}"), *common],
-                            commands)  # fmt: skip
+        eval_seconds += run(
+            [
+                "eval",
+                "--baseline",
+                baseline,
+                "--scenes",
+                "procgen-mini",
+                "--depth-size",
+                str(args.depth_size),
+                "--plots",
+                "1",
+                "--out",
+                str(out / f"eval-{baseline}"),
+                *common,
+            ],
+            commands,
+        )
 
     write_report(out, run_dir, commands, train_seconds, eval_seconds, time.perf_counter() - started)
     print(f"\nwrote {out / 'report.md'} ({(time.perf_counter() - started) / 60:.1f} min)")
     return 0
 
 
-def write_report(out: Path, run_dir: Path, commands: list[str], train_seconds: float, eval_seconds: float,
-                 total_seconds: float) -> Path:  # fmt: skip
+def write_report(
+    out: Path, run_dir: Path, commands: list[str], train_seconds: float, eval_seconds: float, total_seconds: float
+) -> Path:
     sys.path.insert(0, str(REPO))
     from policies.evaluate.report import plot_learning_curve, read_progress, write_comparison_report
 
-    results = {label: json.loads((out / folder / "metrics.json").read_text())
-               for label, folder in (("trained agent (dyn:6)", "eval-agent"), ("random actions", "eval-random"),
-                                     ("always forward", "eval-forward"))}  # fmt: skip
+    results = {
+        label: json.loads((out / folder / "metrics.json").read_text())
+        for label, folder in (
+            ("trained agent (dyn:6)", "eval-agent"),
+            ("random actions", "eval-random"),
+            ("always forward", "eval-forward"),
+        )
+    }
     series = read_progress(run_dir)
     steps, updates = int(series["env_steps"][-1]), int(series["iteration"][-1])
     curve = plot_learning_curve(run_dir, out / "learning_curve.png", title="PointNav, cpu preset, dyn:6 (procgen-mini)")
@@ -106,10 +164,11 @@ def write_report(out: Path, run_dir: Path, commands: list[str], train_seconds: f
         "A few minutes of CPU training is about 0.01-0.1% of the paper's 500M steps: expect a policy that has "
         "started to move towards goals, not one that stops on them. The paper's protocol (3 seeds, checkpoint "
         "chosen on val1, reported on val2) is `policies select RUN --on val1` then `policies eval RUN --split val2`.",
-    ]  # fmt: skip
+    ]
     appendix = ["## Commands", "", *[f"    {command}" for command in commands], ""]
-    return write_comparison_report(out / "report.md", "dynnav demo: PointNav with dynamic obstacle augmentation",
-                                   intro, results, images, appendix)  # fmt: skip
+    return write_comparison_report(
+        out / "report.md", "dynnav demo: PointNav with dynamic obstacle augmentation", intro, results, images, appendix
+    )
 
 
 if __name__ == "__main__":

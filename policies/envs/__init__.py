@@ -12,6 +12,7 @@ placement, drawing), ``push_world`` (their pybullet dynamics), ``pybullet_camera
 Names are imported on first use, so ``policies.envs.tasks`` or ``policies.envs.scenes`` load
 without pybullet or open3d.
 """
+
 _LAZY = {
     "NavEnv": "policies.envs.nav_env",
     "NavEnvConfig": "policies.envs.config",

@@ -1,5 +1,5 @@
-"""NavEnvConfig: everything a :class:`~policies.envs.nav_env.NavEnv` is built from (picklable, YAML-loadable).
-"""
+"""NavEnvConfig: everything a :class:`~policies.envs.nav_env.NavEnv` is built from (picklable, YAML-loadable)."""
+
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, fields, replace
@@ -10,9 +10,9 @@ from policies.envs.episode_source import EPISODE_ORDERS, SCENE_ORDERS
 from policies.envs.interactive import InteractiveSettings
 from policies.envs.tasks import TASKS, TaskSettings
 from policies.envs.world import WorldSettings
-from scenekit.render.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeSettings
 from scenekit.navmesh import NavMeshSettings
+from scenekit.render.depth import DepthSensorSettings
 from scenekit.robot import LOCOBOT, RobotSpec
 from scenekit.seeding import env_shard_seed
 from scenekit.settings import check_int, check_real, checked_keys
@@ -35,9 +35,16 @@ class Box(NamedTuple):
     high: tuple
 
 
-_NESTED = {"depth": DepthSensorSettings, "robot": RobotSpec, "navmesh": NavMeshSettings, "episode_settings": EpisodeSettings,
-           "task_settings": TaskSettings, "crowd": CrowdSettings, "world": WorldSettings,
-           "interactive": InteractiveSettings}
+_NESTED = {
+    "depth": DepthSensorSettings,
+    "robot": RobotSpec,
+    "navmesh": NavMeshSettings,
+    "episode_settings": EpisodeSettings,
+    "task_settings": TaskSettings,
+    "crowd": CrowdSettings,
+    "world": WorldSettings,
+    "interactive": InteractiveSettings,
+}
 
 
 @dataclass(frozen=True)
@@ -140,23 +147,34 @@ class NavEnvConfig:
             value = getattr(self, name)
             if value is not None:
                 object.__setattr__(self, name, str(value))
-        for name, choices in (("task", tuple(TASKS)), ("depth_source", DEPTH_SOURCES), ("scene_order", SCENE_ORDERS),
-                              ("episode_order", EPISODE_ORDERS), ("scene_up", ("auto", "y", "z"))):
+        for name, choices in (
+            ("task", tuple(TASKS)),
+            ("depth_source", DEPTH_SOURCES),
+            ("scene_order", SCENE_ORDERS),
+            ("episode_order", EPISODE_ORDERS),
+            ("scene_up", ("auto", "y", "z")),
+        ):
             if getattr(self, name) not in choices:
-                raise NavEnvError(f"NavEnvConfig.{name} must be one of {', '.join(choices)}; got {getattr(self, name)!r}")
+                raise NavEnvError(
+                    f"NavEnvConfig.{name} must be one of {', '.join(choices)}; got {getattr(self, name)!r}"
+                )
         for name, kind in _NESTED.items():
             if not isinstance(getattr(self, name), kind):
-                raise NavEnvError(f"NavEnvConfig.{name} must be {kind.__name__}, got {type(getattr(self, name)).__name__}")
+                raise NavEnvError(
+                    f"NavEnvConfig.{name} must be {kind.__name__}, got {type(getattr(self, name)).__name__}"
+                )
         robot, navmesh = self.robot, self.navmesh
         if (navmesh.agent_radius, navmesh.agent_height) != (robot.radius, robot.height):
-            raise NavEnvError(f"NavEnvConfig.navmesh: agent_radius / agent_height {navmesh.agent_radius:g} / "
-                              f"{navmesh.agent_height:g} m differ from the robot's {robot.radius:g} / {robot.height:g} m "
-                              "(use NavMeshSettings.for_robot(robot))")  # fmt: skip
+            raise NavEnvError(
+                f"NavEnvConfig.navmesh: agent_radius / agent_height {navmesh.agent_radius:g} / "
+                f"{navmesh.agent_height:g} m differ from the robot's {robot.radius:g} / {robot.height:g} m "
+                "(use NavMeshSettings.for_robot(robot))"
+            )
         if self.pedestrians is not None:
             _integer("pedestrians", self.pedestrians, 0, 100)
-        _integer("seed", self.seed, 0, 2 ** 64 - 1)
-        _integer("episodes_per_scene", self.episodes_per_scene, 1, 10 ** 9)
-        _integer("scene_cache_size", self.scene_cache_size, 1, 10 ** 4)
+        _integer("seed", self.seed, 0, 2**64 - 1)
+        _integer("episodes_per_scene", self.episodes_per_scene, 1, 10**9)
+        _integer("scene_cache_size", self.scene_cache_size, 1, 10**4)
         for name, low, high, low_open in (("step_seconds", 0, 1, True), ("egomotion_noise", 0, 1, False)):
             _real(name, getattr(self, name), low, high, low_open)
         check_real("NavEnvConfig", "stop_threshold", self.stop_threshold, 0, 1, NavEnvError, high_open=True)
@@ -191,7 +209,7 @@ class NavEnvConfig:
     def shard(self, index: int, count: int) -> "NavEnvConfig":
         """The config of env ``index`` of ``count``: every count-th scene (all when fewer scenes than envs)
         and a seed of its own, so envs neither share scenes nor a scene schedule."""
-        _integer("count", count, 1, 10 ** 6)
+        _integer("count", count, 1, 10**6)
         _integer("index", index, 0, count - 1)
         scenes = self.scenes[index::count] if len(self.scenes) >= count else self.scenes
         seed = env_shard_seed(self.seed, index)

@@ -26,6 +26,7 @@ index)``: a file episode picked uniformly (``episode_order="random"``), or a gen
 ``episode_order="sequential"`` instead walks the file's episodes in order (evaluation), the scene
 following the episode.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -37,10 +38,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from scenekit.navmesh.cache import ensure_navmesh, scene_name
-from scenekit.episodes import (EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, load_episodes,
-                               validate_episode)
+from scenekit.episodes import (
+    EpisodeError,
+    EpisodeSettings,
+    PointNavEpisode,
+    generate_episodes,
+    load_episodes,
+    validate_episode,
+)
 from scenekit.navmesh import NavMeshSettings, build_navmesh
+from scenekit.navmesh.cache import ensure_navmesh, scene_name
 from scenekit.scene import load_scene
 from scenekit.seeding import episode_stream_rng, scene_schedule_rng
 
@@ -116,10 +123,23 @@ class EpisodeSource:
         ones are listed), a scene file that cannot be found.
     """
 
-    def __init__(self, scenes: Sequence, episodes, make_depth: Callable, navmesh_settings: NavMeshSettings,
-                 navmesh_dir, episode_settings: EpisodeSettings, scene_order: str, episode_order: str,
-                 episodes_per_scene: int, cache_size: int, seed: int, scene_dir=None, up: str = "auto",
-                 scale: float | None = None):
+    def __init__(
+        self,
+        scenes: Sequence,
+        episodes,
+        make_depth: Callable,
+        navmesh_settings: NavMeshSettings,
+        navmesh_dir,
+        episode_settings: EpisodeSettings,
+        scene_order: str,
+        episode_order: str,
+        episodes_per_scene: int,
+        cache_size: int,
+        seed: int,
+        scene_dir=None,
+        up: str = "auto",
+        scale: float | None = None,
+    ):
         self._make_depth = make_depth
         self._navmesh_settings = navmesh_settings
         self._navmesh_dir = None if navmesh_dir is None else Path(navmesh_dir)
@@ -147,8 +167,10 @@ class EpisodeSource:
         for k, ep in enumerate(self.file_episodes):
             name = scene_name(ep.scene_id)
             if name not in self._by_scene:
-                raise EpisodeError(f"{self.episodes_file}: episode {ep.episode_id} is in scene {ep.scene_id!r}, "
-                                   f"which is not among the configured scenes ({', '.join(self.scene_ids)})")
+                raise EpisodeError(
+                    f"{self.episodes_file}: episode {ep.episode_id} is in scene {ep.scene_id!r}, "
+                    f"which is not among the configured scenes ({', '.join(self.scene_ids)})"
+                )
             self._by_scene[name].append(k)
         if self.file_episodes and self._episode_order == "random":
             self._scheduled = tuple(n for n in self.scene_ids if self._by_scene[n])
@@ -165,8 +187,10 @@ class EpisodeSource:
                 tries += [root / scene_id, root / Path(scene_id).name]
             hit = next((t for t in tries if t.is_file()), None)
             if hit is None:
-                raise EpisodeError(f"{self.episodes_file}: scene {scene_id!r} not found (tried "
-                                   f"{', '.join(map(str, tries))}); set scene_dir or list the scenes")
+                raise EpisodeError(
+                    f"{self.episodes_file}: scene {scene_id!r} not found (tried "
+                    f"{', '.join(map(str, tries))}); set scene_dir or list the scenes"
+                )
             found.append(hit)
         return found
 
@@ -192,8 +216,9 @@ class EpisodeSource:
         try:
             scene, navmesh = ensure_navmesh(path, self._navmesh_settings, self._navmesh_dir, self._up, self._scale)
         except OSError as exc:  # a read-only scene folder: keep the navmesh in memory
-            warnings.warn(f"{path}: cannot store its navmesh ({exc}); building it in memory (set navmesh_dir)",
-                          stacklevel=3)
+            warnings.warn(
+                f"{path}: cannot store its navmesh ({exc}); building it in memory (set navmesh_dir)", stacklevel=3
+            )
             scene = load_scene(path, up=self._up, scale=self._scale)
             navmesh = build_navmesh(scene, self._navmesh_settings)
         episodes = [self.file_episodes[k] for k in self._by_scene[scene_id]]
@@ -238,8 +263,10 @@ class EpisodeSource:
     def by_index(self, k: int) -> tuple[SceneAssets, PointNavEpisode]:
         """Episode ``k`` of the episodes file (in file order) and its scene."""
         if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= k < len(self.file_episodes):
-            raise EpisodeError(f"episode_index must be an int in 0..{len(self.file_episodes) - 1} "
-                               f"({self.episodes_file or 'no episodes file'}), got {k!r}")
+            raise EpisodeError(
+                f"episode_index must be an int in 0..{len(self.file_episodes) - 1} "
+                f"({self.episodes_file or 'no episodes file'}), got {k!r}"
+            )
         episode = self.file_episodes[int(k)]
         return self.assets(scene_name(episode.scene_id)), episode
 

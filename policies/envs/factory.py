@@ -3,6 +3,7 @@
 Kept in a module of its own that imports nothing heavy: VecNavEnv's fork server preloads the
 factory's module, and worker processes need NavEnv (numpy, pybullet, open3d), not torch.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

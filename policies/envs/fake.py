@@ -22,14 +22,15 @@ Episode end: success (goal within 0.2 m) or ``max_episode_length`` steps (a time
 the returned observations are those of the new episode. ``extras["log"]`` holds ``success`` and
 ``episode_length`` of the episodes that ended at this step (absent when none did).
 """
+
 from __future__ import annotations
 
 import math
 
 import torch
+from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
-from rsl_rl.env import VecEnv
 from scenekit.robot import LOCOBOT
 
 STEP_SECONDS = 0.1
@@ -59,8 +60,12 @@ class FakeNavVecEnv(VecEnv):
         seed: int = 0,
         device: str = "cpu",
     ) -> None:
-        for name, value in (("num_envs", num_envs), ("height", height), ("width", width),
-                            ("max_episode_length", max_episode_length)):  # fmt: skip
+        for name, value in (
+            ("num_envs", num_envs),
+            ("height", height),
+            ("width", width),
+            ("max_episode_length", max_episode_length),
+        ):
             if not isinstance(value, int) or value < 1:
                 raise ValueError(f"FakeNavVecEnv {name}: expected an int >= 1, got {value!r}")
         self.num_envs = num_envs
@@ -68,8 +73,13 @@ class FakeNavVecEnv(VecEnv):
         self.max_episode_length = max_episode_length
         self.device = torch.device(device)
         self.height, self.width = height, width
-        self.cfg = {"num_envs": num_envs, "height": height, "width": width,
-                    "max_episode_length": max_episode_length, "seed": seed}  # fmt: skip
+        self.cfg = {
+            "num_envs": num_envs,
+            "height": height,
+            "width": width,
+            "max_episode_length": max_episode_length,
+            "seed": seed,
+        }
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self.goal_distance = torch.empty(num_envs, device=self.device)
@@ -96,8 +106,9 @@ class FakeNavVecEnv(VecEnv):
         [num_envs] bool, ``log``).
         """
         if actions.shape != (self.num_envs, 2):
-            raise ValueError(f"FakeNavVecEnv.step: expected actions of shape ({self.num_envs}, 2), "
-                             f"got {tuple(actions.shape)}")  # fmt: skip
+            raise ValueError(
+                f"FakeNavVecEnv.step: expected actions of shape ({self.num_envs}, 2), got {tuple(actions.shape)}"
+            )
         action = actions.to(self.device, torch.float32).clamp(-1.0, 1.0)
         forward = action[:, 0] * MAX_LINEAR_SPEED * STEP_SECONDS
         turn = action[:, 1] * MAX_ANGULAR_SPEED * STEP_SECONDS
@@ -133,6 +144,12 @@ class FakeNavVecEnv(VecEnv):
     def _observe(self) -> TensorDict:
         depth = torch.rand(self.num_envs, 1, self.height, self.width, generator=self.generator, device=self.device)
         state = torch.cat(
-            [self.goal_distance[:, None], torch.cos(self.goal_heading)[:, None],
-             torch.sin(self.goal_heading)[:, None], self.prev_action], dim=1)  # fmt: skip
+            [
+                self.goal_distance[:, None],
+                torch.cos(self.goal_heading)[:, None],
+                torch.sin(self.goal_heading)[:, None],
+                self.prev_action,
+            ],
+            dim=1,
+        )
         return TensorDict({"depth": depth, "state": state}, batch_size=[self.num_envs], device=self.device)

@@ -46,6 +46,7 @@ Placement (:func:`place_objects`), seeded by the episode's "objects" random stre
 
 Same seed, same episode -> the same objects and poses, bit for bit.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,8 +58,17 @@ import numpy as np
 from scenekit.render.actors import ActorSet
 from scenekit.settings import checked_keys
 
-__all__ = ["InteractiveError", "ObjectKind", "CATALOG", "InteractiveSettings", "Placement", "points_along",
-           "place_objects", "object_actors", "in_view"]
+__all__ = [
+    "InteractiveError",
+    "ObjectKind",
+    "CATALOG",
+    "InteractiveSettings",
+    "Placement",
+    "points_along",
+    "place_objects",
+    "object_actors",
+    "in_view",
+]
 
 
 class InteractiveError(ValueError):
@@ -106,21 +116,24 @@ def _cylinder(name, diameter, height, mass):
 
 
 #: The YCB-like objects (module docstring), by name.
-CATALOG = {kind.name: kind for kind in (
-    _cylinder("master_chef_can", 0.102, 0.139, 0.414),
-    _box("cracker_box", 0.160, 0.060, 0.210, 0.411),
-    _box("sugar_box", 0.089, 0.038, 0.175, 0.514),
-    _cylinder("tomato_soup_can", 0.066, 0.101, 0.349),
-    _box("mustard_bottle", 0.085, 0.050, 0.175, 0.603),
-    _cylinder("tuna_fish_can", 0.085, 0.033, 0.171),
-    _box("pudding_box", 0.110, 0.089, 0.035, 0.187),
-    _box("gelatin_box", 0.085, 0.073, 0.028, 0.097),
-    _box("potted_meat_can", 0.097, 0.050, 0.082, 0.370),
-    _box("bleach_cleanser", 0.098, 0.065, 0.250, 1.131),
-    _cylinder("bowl", 0.159, 0.053, 0.147),
-    _cylinder("mug", 0.080, 0.082, 0.118),
-    _box("wood_block", 0.085, 0.085, 0.200, 0.729),
-)}
+CATALOG = {
+    kind.name: kind
+    for kind in (
+        _cylinder("master_chef_can", 0.102, 0.139, 0.414),
+        _box("cracker_box", 0.160, 0.060, 0.210, 0.411),
+        _box("sugar_box", 0.089, 0.038, 0.175, 0.514),
+        _cylinder("tomato_soup_can", 0.066, 0.101, 0.349),
+        _box("mustard_bottle", 0.085, 0.050, 0.175, 0.603),
+        _cylinder("tuna_fish_can", 0.085, 0.033, 0.171),
+        _box("pudding_box", 0.110, 0.089, 0.035, 0.187),
+        _box("gelatin_box", 0.085, 0.073, 0.028, 0.097),
+        _box("potted_meat_can", 0.097, 0.050, 0.082, 0.370),
+        _box("bleach_cleanser", 0.098, 0.065, 0.250, 1.131),
+        _cylinder("bowl", 0.159, 0.053, 0.147),
+        _cylinder("mug", 0.080, 0.082, 0.118),
+        _box("wood_block", 0.085, 0.085, 0.200, 0.729),
+    )
+}
 
 
 @dataclass(frozen=True)
@@ -172,31 +185,42 @@ class InteractiveSettings:
     freeze_at_rest: bool = True
 
     def __post_init__(self):
-        for name, low, high, low_open in (("spacing", 0.0, 10.0, True), ("jitter", 0.0, 5.0, False),
-                                          ("clearance", 0.0, 1.0, False), ("traction", 0.0, 10.0, True),
-                                          ("floor_friction", 0.0, 10.0, False),
-                                          ("object_friction", 0.0, 10.0, False), ("agent_friction", 0.0, 10.0, False)):
+        for name, low, high, low_open in (
+            ("spacing", 0.0, 10.0, True),
+            ("jitter", 0.0, 5.0, False),
+            ("clearance", 0.0, 1.0, False),
+            ("traction", 0.0, 10.0, True),
+            ("floor_friction", 0.0, 10.0, False),
+            ("object_friction", 0.0, 10.0, False),
+            ("agent_friction", 0.0, 10.0, False),
+        ):
             value = getattr(self, name)
             ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
             if not (ok and (value > low if low_open else value >= low) and value <= high):
-                raise InteractiveError(f"InteractiveSettings.{name} must be a number in "
-                                       f"{'(' if low_open else '['}{low:g}, {high:g}], got {value!r}")
+                raise InteractiveError(
+                    f"InteractiveSettings.{name} must be a number in "
+                    f"{'(' if low_open else '['}{low:g}, {high:g}], got {value!r}"
+                )
             object.__setattr__(self, name, float(value))
         for name, low, high in (("substeps", 1, 100), ("solver_iterations", 1, 200)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
                 raise InteractiveError(f"InteractiveSettings.{name} must be an int in [{low}, {high}], got {value!r}")
         if isinstance(self.objects, str) or not isinstance(self.objects, (tuple, list)) or not self.objects:
-            raise InteractiveError(f"InteractiveSettings.objects must be a non-empty list of catalog names, "
-                                   f"got {self.objects!r}; valid: {', '.join(CATALOG)}")
+            raise InteractiveError(
+                f"InteractiveSettings.objects must be a non-empty list of catalog names, "
+                f"got {self.objects!r}; valid: {', '.join(CATALOG)}"
+            )
         unknown = [name for name in self.objects if name not in CATALOG]
         if unknown:
-            raise InteractiveError(f"InteractiveSettings.objects: unknown objects {unknown}; "
-                                   f"valid: {', '.join(CATALOG)}")
+            raise InteractiveError(
+                f"InteractiveSettings.objects: unknown objects {unknown}; valid: {', '.join(CATALOG)}"
+            )
         object.__setattr__(self, "objects", tuple(self.objects))
         if not isinstance(self.freeze_at_rest, bool):
-            raise InteractiveError(f"InteractiveSettings.freeze_at_rest must be True or False, "
-                                   f"got {self.freeze_at_rest!r}")
+            raise InteractiveError(
+                f"InteractiveSettings.freeze_at_rest must be True or False, got {self.freeze_at_rest!r}"
+            )
 
     @classmethod
     def from_dict(cls, values: dict) -> "InteractiveSettings":
@@ -263,8 +287,17 @@ def points_along(path, distances) -> np.ndarray:
     return path[segment] + fraction[:, None] * (path[segment + 1] - path[segment])
 
 
-def place_objects(navmesh, start, goal, island: int, geodesic: float, rng: np.random.Generator,
-                  settings: InteractiveSettings, agent_xy, agent_radius: float) -> Placement:
+def place_objects(
+    navmesh,
+    start,
+    goal,
+    island: int,
+    geodesic: float,
+    rng: np.random.Generator,
+    settings: InteractiveSettings,
+    agent_xy,
+    agent_radius: float,
+) -> Placement:
     """The objects of one episode, stages 1-4 of the module docstring.
 
     Parameters
@@ -318,8 +351,15 @@ def place_objects(navmesh, start, goal, island: int, geodesic: float, rng: np.ra
         else:
             overlapping += 1
     index = np.array(kept, dtype=np.int64)
-    return Placement(tuple(CATALOG[settings.objects[kinds[k]]] for k in kept), xy[index], yaws[index], index, count,
-                     int(count - on_island.sum()), overlapping)
+    return Placement(
+        tuple(CATALOG[settings.objects[kinds[k]]] for k in kept),
+        xy[index],
+        yaws[index],
+        index,
+        count,
+        int(count - on_island.sum()),
+        overlapping,
+    )
 
 
 def object_actors(cylinder, half_extents, position, quaternion, floor_z) -> ActorSet:
@@ -383,9 +423,15 @@ def drawing(cylinder, half_extents, position, quaternion, floor_z) -> tuple[Acto
     center[:, 2] += np.asarray(floor_z, dtype=np.float64)
     boxes = ~as_cylinder
     rise = extent[as_cylinder, 2]
-    actors = ActorSet(cylinder_xy=center[as_cylinder, :2], cylinder_base_z=center[as_cylinder, 2] - rise,
-                      cylinder_height=2.0 * rise, cylinder_radius=half[as_cylinder, 0],
-                      box_center=center[boxes], box_half_extents=np.maximum(extent[boxes], 1e-6), box_yaw=yaw[boxes])
+    actors = ActorSet(
+        cylinder_xy=center[as_cylinder, :2],
+        cylinder_base_z=center[as_cylinder, 2] - rise,
+        cylinder_height=2.0 * rise,
+        cylinder_radius=half[as_cylinder, 0],
+        box_center=center[boxes],
+        box_half_extents=np.maximum(extent[boxes], 1e-6),
+        box_yaw=yaw[boxes],
+    )
     return actors, np.concatenate([np.flatnonzero(as_cylinder), np.flatnonzero(boxes)])
 
 
@@ -409,12 +455,22 @@ def in_view(center, radius, position, yaw: float, settings) -> np.ndarray:
     half_x = math.tan(math.radians(settings.hfov_deg) / 2.0)
     half_y = half_x * settings.height / settings.width
     offset = np.asarray(center, dtype=np.float64) - np.array(
-        [position[0], position[1], position[2] + settings.sensor_height])
+        [position[0], position[1], position[2] + settings.sensor_height]
+    )
     r = np.asarray(radius, dtype=np.float64)
     # inward normals of the far plane (negated forward), the near one and the four side planes through
     # the eye at slopes half_x, half_y, each scaled to unit length
     scale_x, scale_y = math.sqrt(1.0 + half_x * half_x), math.sqrt(1.0 + half_y * half_y)
-    normals = np.stack([-forward, forward, (half_x * forward - right) / scale_x, (half_x * forward + right) / scale_x,
-                        (half_y * forward - up) / scale_y, (half_y * forward + up) / scale_y], axis=1)  # (3, 6)
+    normals = np.stack(
+        [
+            -forward,
+            forward,
+            (half_x * forward - right) / scale_x,
+            (half_x * forward + right) / scale_x,
+            (half_y * forward - up) / scale_y,
+            (half_y * forward + up) / scale_y,
+        ],
+        axis=1,
+    )  # (3, 6)
     limits = np.array([-settings.max_depth, 0.0, 0.0, 0.0, 0.0, 0.0])
     return ((offset @ normals) - limits > -r[:, None]).all(axis=1)

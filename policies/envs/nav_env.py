@@ -4,6 +4,7 @@ Built from a picklable :class:`NavEnvConfig` (``NavEnv(config)``, e.g. inside a
 :class:`policies.envs.vec_env.VecNavEnv` worker); Gymnasium-style ``reset`` / ``step``.
 World frame: right-handed, z up, meters, seconds, radians.
 """
+
 from __future__ import annotations
 
 import math
@@ -100,15 +101,27 @@ class NavEnv:
         self.task = make_task(c.task, c.task_settings, c.robot)
         self._pedestrians = self.task.default_pedestrians if c.pedestrians is None else int(c.pedestrians)
         self.source = EpisodeSource(
-            c.scenes, c.episodes, self._make_depth, c.navmesh, c.navmesh_dir, c.episode_settings, c.scene_order,
-            c.episode_order, c.episodes_per_scene, c.scene_cache_size, c.seed, c.scene_dir, c.scene_up, c.scene_scale)
+            c.scenes,
+            c.episodes,
+            self._make_depth,
+            c.navmesh,
+            c.navmesh_dir,
+            c.episode_settings,
+            c.scene_order,
+            c.episode_order,
+            c.episodes_per_scene,
+            c.scene_cache_size,
+            c.seed,
+            c.scene_dir,
+            c.scene_up,
+            c.scene_scale,
+        )
         self.world = World(c.robot.radius, c.robot.height, c.world)
         self.objects = None
         if self.task.movable_objects:
             from policies.envs.push_world import PushWorld
 
-            self.objects = PushWorld(c.robot.radius, c.robot.height, c.robot.mass,
-                                     c.step_seconds, c.interactive)
+            self.objects = PushWorld(c.robot.radius, c.robot.height, c.robot.mass, c.step_seconds, c.interactive)
         h, w = c.depth.height, c.depth.width
         self.observation_space = {
             "depth": Box((1, h, w), np.float32, (0.0,), (1.0,)),
@@ -206,7 +219,9 @@ class NavEnv:
         self._goal_start = (cos0 * gx + sin0 * gy, -sin0 * gx + cos0 * gy)
         self._odometry = [0.0, 0.0, 0.0]
         seed, scene_id, index = self._seed, assets.scene_id, self._index
-        self._noise_rng = episode_stream_rng(seed, scene_id, index, "egomotion") if self.config.egomotion_noise else None
+        self._noise_rng = (
+            episode_stream_rng(seed, scene_id, index, "egomotion") if self.config.egomotion_noise else None
+        )
         count = self._pedestrians
         if count:
             if self._crowd is None or self._crowd.navmesh is not navmesh or self._crowd.count != count:
@@ -222,9 +237,17 @@ class NavEnv:
             from policies.envs.interactive import place_objects
 
             shortest = episode.geodesic_distance if math.isfinite(episode.geodesic_distance) else geodesic
-            placement = place_objects(navmesh, episode.start_position, episode.goal_position, island, float(shortest),
-                                      episode_stream_rng(seed, scene_id, index, "objects"), self.config.interactive, xy,
-                                      self.config.robot.radius)
+            placement = place_objects(
+                navmesh,
+                episode.start_position,
+                episode.goal_position,
+                island,
+                float(shortest),
+                episode_stream_rng(seed, scene_id, index, "objects"),
+                self.config.interactive,
+                xy,
+                self.config.robot.radius,
+            )
             objects.use(proxy)
             objects.reset(placement, xy, self._yaw)
             self._push = None
@@ -281,9 +304,20 @@ class NavEnv:
         self._check_geodesic(geodesic, "step")
         goal = self.episode.goal_position
         push = self._push
-        outcome = self.task.step(StepFacts(stopped, backward, collided, geodesic, math.hypot(goal[0] - x, goal[1] - y),
-                                           travelled, ped_collided, ped_distance, push.displacement if push else 0.0,
-                                           push.force if push else 0.0))
+        outcome = self.task.step(
+            StepFacts(
+                stopped,
+                backward,
+                collided,
+                geodesic,
+                math.hypot(goal[0] - x, goal[1] - y),
+                travelled,
+                ped_collided,
+                ped_distance,
+                push.displacement if push else 0.0,
+                push.force if push else 0.0,
+            )
+        )
         self._geodesic = geodesic
         self._previous_action = (linear, angular)
         self._flags = (collided, backward, stopped)
@@ -331,16 +365,26 @@ class NavEnv:
         distance, heading = self.goal_from_egomotion()
         state = np.array([distance, math.cos(heading), math.sin(heading), *self._previous_action], dtype=np.float32)
         if math.isnan(depth.min()) or not math.isfinite(distance + heading):
-            raise NavEnvError(f"scene {self.assets.scene_id!r} episode {self.episode.episode_id}: NaN/inf in the "
-                              f"observation (depth NaN: {bool(np.isnan(depth).any())}, state {state.tolist()}) at "
-                              f"position {self._position.tolist()}, yaw {self._yaw}")
+            raise NavEnvError(
+                f"scene {self.assets.scene_id!r} episode {self.episode.episode_id}: NaN/inf in the "
+                f"observation (depth NaN: {bool(np.isnan(depth).any())}, state {state.tolist()}) at "
+                f"position {self._position.tolist()}, yaw {self._yaw}"
+            )
         return {"depth": depth.reshape(1, *depth.shape), "state": state}
 
     def _info(self) -> dict:
         collided, backward, stopped = self._flags
-        info = {"position": self._position.copy(), "yaw": self._yaw, "collided": collided, "backward": backward,
-                "stopped": stopped, "geodesic_distance": self._geodesic, "step": self.task.steps,
-                "scene_id": self.assets.scene_id, "episode_id": self.episode.episode_id}
+        info = {
+            "position": self._position.copy(),
+            "yaw": self._yaw,
+            "collided": collided,
+            "backward": backward,
+            "stopped": stopped,
+            "geodesic_distance": self._geodesic,
+            "step": self.task.steps,
+            "scene_id": self.assets.scene_id,
+            "episode_id": self.episode.episode_id,
+        }
         if self.objects is not None:
             push = self._push
             info["object_positions"] = self.objects.positions
@@ -354,6 +398,7 @@ class NavEnv:
 
     def _check_geodesic(self, value: float, when: str) -> None:
         if not math.isfinite(value):
-            raise NavEnvError(f"scene {self.assets.scene_id!r} episode {self.episode.episode_id}: no geodesic distance "
-                              f"to the goal at the {when} position {self._position.tolist()} (off the goal's island)")
-
+            raise NavEnvError(
+                f"scene {self.assets.scene_id!r} episode {self.episode.episode_id}: no geodesic distance "
+                f"to the goal at the {when} position {self._position.tolist()} (off the goal's island)"
+            )

@@ -29,6 +29,7 @@ flat world of static boxes built once (:func:`build_collision_proxy`, cached by 
    for an apartment); a query asks the broadphase for the boxes near the agent
    (``getOverlappingObjects``), then ``getClosestPoints`` for each.
 """
+
 from __future__ import annotations
 
 import math
@@ -40,8 +41,16 @@ from scipy import ndimage
 
 from scenekit.navmesh.heightfield import rasterize_triangles
 
-__all__ = ["CollisionProxyError", "CollisionProxy", "build_collision_proxy", "island_floor", "obstacle_cells",
-           "island_reach", "blocked_cells", "merge_rectangles"]
+__all__ = [
+    "CollisionProxyError",
+    "CollisionProxy",
+    "build_collision_proxy",
+    "island_floor",
+    "obstacle_cells",
+    "island_reach",
+    "blocked_cells",
+    "merge_rectangles",
+]
 
 
 class CollisionProxyError(ValueError):
@@ -106,7 +115,7 @@ class CollisionProxy:
         # the nearest island cell center can lie in the wrong row of a cell staircase: clamp into every
         # island cell of the 5 x 5 window (and the nearest one) and keep the closest point
         nj, ni = int(self.nearest[0, j, i]), int(self.nearest[1, j, i])
-        window = self.island_mask[max(j - 2, 0):j + 3, max(i - 2, 0):i + 3]
+        window = self.island_mask[max(j - 2, 0) : j + 3, max(i - 2, 0) : i + 3]
         wj, wi = np.nonzero(window)
         cj = np.append(wj + max(j - 2, 0), nj)
         ci = np.append(wi + max(i - 2, 0), ni)
@@ -139,23 +148,31 @@ def build_collision_proxy(scene, navmesh, island: int, subdivision: int = 2) -> 
     t0 = time.perf_counter()
     s = navmesh.settings
     if isinstance(island, bool) or not isinstance(island, (int, np.integer)) or not 0 <= island < len(navmesh.islands):
-        raise CollisionProxyError(f"scene {navmesh.scene_name!r}: island must be an int in 0..{len(navmesh.islands) - 1}, "
-                         f"got {island!r}")
+        raise CollisionProxyError(
+            f"scene {navmesh.scene_name!r}: island must be an int in 0..{len(navmesh.islands) - 1}, got {island!r}"
+        )
     if isinstance(subdivision, bool) or not isinstance(subdivision, (int, np.integer)) or not 1 <= subdivision <= 8:
         raise CollisionProxyError(f"subdivision must be an int in 1..8, got {subdivision!r}")
     margin = int(math.ceil((s.agent_radius + s.cell_size) / s.cell_size)) + 2
     origin, mask, floor, nearest = island_floor(navmesh, int(island), margin)
-    obstacles = obstacle_cells(scene.triangles, origin, s.cell_size, s.cell_height, floor,
-                               s.max_climb, s.agent_height, s.max_slope_deg)
+    obstacles = obstacle_cells(
+        scene.triangles, origin, s.cell_size, s.cell_height, floor, s.max_climb, s.agent_height, s.max_slope_deg
+    )
     blocked = blocked_cells(obstacles, mask, s.cell_size, s.agent_radius, int(subdivision))
     fine = s.cell_size / subdivision
     cells = merge_rectangles(blocked)
     rectangles = np.concatenate([origin + cells[:, :2] * fine, origin + cells[:, 2:] * fine], axis=1)
-    stats = {"cells": int(mask.size), "island_cells": int(mask.sum()), "obstacle_cells": int(obstacles.sum()),
-             "blocked_fine_cells": int(blocked.sum()), "rectangles": int(len(rectangles)),
-             "build_seconds": round(time.perf_counter() - t0, 4)}
-    return CollisionProxy(navmesh.scene_name, int(island), origin, float(s.cell_size), mask, floor, nearest,
-                          rectangles, stats)
+    stats = {
+        "cells": int(mask.size),
+        "island_cells": int(mask.sum()),
+        "obstacle_cells": int(obstacles.sum()),
+        "blocked_fine_cells": int(blocked.sum()),
+        "rectangles": int(len(rectangles)),
+        "build_seconds": round(time.perf_counter() - t0, 4),
+    }
+    return CollisionProxy(
+        navmesh.scene_name, int(island), origin, float(s.cell_size), mask, floor, nearest, rectangles, stats
+    )
 
 
 def island_floor(navmesh, island: int, margin: int):
@@ -182,8 +199,16 @@ def island_floor(navmesh, island: int, margin: int):
     return origin, mask, floor[nearest[0], nearest[1]], nearest
 
 
-def obstacle_cells(triangles, origin, cell_size: float, cell_height: float, floor, max_climb: float,
-                   agent_height: float, max_slope_deg: float = 45.0) -> np.ndarray:
+def obstacle_cells(
+    triangles,
+    origin,
+    cell_size: float,
+    cell_height: float,
+    floor,
+    max_climb: float,
+    agent_height: float,
+    max_slope_deg: float = 45.0,
+) -> np.ndarray:
     """Stage 2: (h, w) bool, cells with solid geometry in ``(floor + max_climb, floor + agent_height)``.
 
     Parameters
@@ -198,8 +223,14 @@ def obstacle_cells(triangles, origin, cell_size: float, cell_height: float, floo
     tri = np.asarray(triangles, dtype=np.float64)
     lo, hi = tri.min(axis=1), tri.max(axis=1)
     x0, y0 = float(origin[0]), float(origin[1])
-    near = ((hi[:, 0] >= x0) & (lo[:, 0] <= x0 + w * cell_size) & (hi[:, 1] >= y0) & (lo[:, 1] <= y0 + h * cell_size)
-            & (hi[:, 2] > floor.min() + max_climb) & (lo[:, 2] < floor.max() + agent_height))
+    near = (
+        (hi[:, 0] >= x0)
+        & (lo[:, 0] <= x0 + w * cell_size)
+        & (hi[:, 1] >= y0)
+        & (lo[:, 1] <= y0 + h * cell_size)
+        & (hi[:, 2] > floor.min() + max_climb)
+        & (lo[:, 2] < floor.max() + agent_height)
+    )
     blocked = np.zeros(h * w, dtype=bool)
     if not near.any():
         return blocked.reshape(h, w)

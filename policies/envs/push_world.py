@@ -55,6 +55,7 @@ Recorded per control step (:class:`PushStep`), as iGibson's ``InteractiveNavRand
 - ``displacement``: ``sum_i mass_i * |delta xy_i|``, kg m, over all objects (2-D displacements in
   this control step; every object motion here is the agent's doing).
 """
+
 from __future__ import annotations
 
 import math
@@ -126,14 +127,24 @@ class PushWorld:
     every step; :meth:`actors` for the depth camera.
     """
 
-    def __init__(self, agent_radius: float, agent_height: float, robot_mass: float, step_seconds: float,
-                 settings: InteractiveSettings = InteractiveSettings()):
+    def __init__(
+        self,
+        agent_radius: float,
+        agent_height: float,
+        robot_mass: float,
+        step_seconds: float,
+        settings: InteractiveSettings = InteractiveSettings(),
+    ):
         import pybullet
 
         if not isinstance(settings, InteractiveSettings):
             raise InteractiveError(f"PushWorld settings must be InteractiveSettings, got {type(settings).__name__}")
-        for name, value in (("agent_radius", agent_radius), ("agent_height", agent_height),
-                            ("robot_mass", robot_mass), ("step_seconds", step_seconds)):
+        for name, value in (
+            ("agent_radius", agent_radius),
+            ("agent_height", agent_height),
+            ("robot_mass", robot_mass),
+            ("step_seconds", step_seconds),
+        ):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1e6:
                 raise InteractiveError(f"PushWorld {name} must be a positive number, got {value!r}")
         self.settings = s = settings
@@ -144,20 +155,39 @@ class PushWorld:
         self._carry = None  # the agent's velocity after the last step in which it touched an object
         self._pb = pybullet
         self._client = c = pybullet_client()
-        c.setPhysicsEngineParameter(fixedTimeStep=self._dt, numSolverIterations=s.solver_iterations,
-                                    deterministicOverlappingPairs=1, solverResidualThreshold=0.0)
+        c.setPhysicsEngineParameter(
+            fixedTimeStep=self._dt,
+            numSolverIterations=s.solver_iterations,
+            deterministicOverlappingPairs=1,
+            solverResidualThreshold=0.0,
+        )
         c.setGravity(0.0, 0.0, -GRAVITY)
-        floor = c.createMultiBody(0.0, c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[1.0e3, 1.0e3, 0.5]),
-                                  basePosition=[0.0, 0.0, -0.5], useMaximalCoordinates=True)
+        floor = c.createMultiBody(
+            0.0,
+            c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[1.0e3, 1.0e3, 0.5]),
+            basePosition=[0.0, 0.0, -0.5],
+            useMaximalCoordinates=True,
+        )
         self._static_body(floor)
         r, h, m = self.agent_radius, self.agent_height, self.robot_mass
         self._agent_z = 0.5 * (h - _BELOW)
-        self.agent = c.createMultiBody(m, c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=r, height=h + _BELOW),
-                                       basePosition=[0.0, 0.0, self._agent_z], useMaximalCoordinates=True)
+        self.agent = c.createMultiBody(
+            m,
+            c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=r, height=h + _BELOW),
+            basePosition=[0.0, 0.0, self._agent_z],
+            useMaximalCoordinates=True,
+        )
         c.setCollisionFilterGroupMask(self.agent, -1, _AGENT, _OBJECT)
-        c.changeDynamics(self.agent, -1, mass=m, lateralFriction=s.agent_friction, linearDamping=0.0,
-                         angularDamping=0.0, localInertiaDiagonal=[_TILT_INERTIA, _TILT_INERTIA, 0.5 * m * r * r],
-                         activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING)
+        c.changeDynamics(
+            self.agent,
+            -1,
+            mass=m,
+            lateralFriction=s.agent_friction,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            localInertiaDiagonal=[_TILT_INERTIA, _TILT_INERTIA, 0.5 * m * r * r],
+            activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
+        )
         self._shapes: dict = {}  # catalog name -> collision shape
         self.proxy: CollisionProxy | None = None
         self._boxes: list[int] = []
@@ -200,16 +230,31 @@ class PushWorld:
             if shape is None:
                 hx, hy, hz = kind.half_extents
                 shape = self._shapes[kind.name] = (
-                    c.createCollisionShapeArray([pb.GEOM_BOX, pb.GEOM_BOX], halfExtents=[[hx, hx, hz]] * 2,
-                                                collisionFramePositions=[[0.0, 0.0, 0.0]] * 2,
-                                                collisionFrameOrientations=[[0.0, 0.0, 0.0, 1.0], _TURN_45])
-                    if kind.shape == "cylinder" else c.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, hz]))
-            body = c.createMultiBody(kind.mass, shape, basePosition=[x, y, kind.half_extents[2]],
-                                     baseOrientation=[0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)],
-                                     useMaximalCoordinates=True)
+                    c.createCollisionShapeArray(
+                        [pb.GEOM_BOX, pb.GEOM_BOX],
+                        halfExtents=[[hx, hx, hz]] * 2,
+                        collisionFramePositions=[[0.0, 0.0, 0.0]] * 2,
+                        collisionFrameOrientations=[[0.0, 0.0, 0.0, 1.0], _TURN_45],
+                    )
+                    if kind.shape == "cylinder"
+                    else c.createCollisionShape(pb.GEOM_BOX, halfExtents=[hx, hy, hz])
+                )
+            body = c.createMultiBody(
+                kind.mass,
+                shape,
+                basePosition=[x, y, kind.half_extents[2]],
+                baseOrientation=[0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)],
+                useMaximalCoordinates=True,
+            )
             c.setCollisionFilterGroupMask(body, -1, _OBJECT, _STATIC | _OBJECT | _AGENT)
-            c.changeDynamics(body, -1, lateralFriction=s.object_friction, rollingFriction=0.001,
-                             spinningFriction=0.001, activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING)
+            c.changeDynamics(
+                body,
+                -1,
+                lateralFriction=s.object_friction,
+                rollingFriction=0.001,
+                spinningFriction=0.001,
+                activationState=pb.ACTIVATION_STATE_DISABLE_SLEEPING,
+            )
             self._bodies.append(body)
         self.placement = placement
         self._cylinder = np.array([kind.shape == "cylinder" for kind in placement.kinds], dtype=bool)
@@ -262,8 +307,9 @@ class PushWorld:
         if not self._bodies:
             return None
         if self._actors is None:
-            self._actors, self._drawn = drawing(self._cylinder, self._half, self._position, self._orientation,
-                                                self._floor_z(self._position[:, :2]))
+            self._actors, self._drawn = drawing(
+                self._cylinder, self._half, self._position, self._orientation, self._floor_z(self._position[:, :2])
+            )
         if camera is None:
             return self._actors
         visible = in_view(self._world_positions(), self._reach, position, yaw, camera)
@@ -274,10 +320,18 @@ class PushWorld:
             keep = visible[self._drawn]
             a, n = self._actors, self._actors.cylinder_count
             cylinders, boxes = keep[:n], keep[n:]
-            self._visible = (key, ActorSet.unchecked(  # a subset of a checked set
-                cylinder_xy=a.cylinder_xy[cylinders], cylinder_base_z=a.cylinder_base_z[cylinders],
-                cylinder_height=a.cylinder_height[cylinders], cylinder_radius=a.cylinder_radius[cylinders],
-                box_center=a.box_center[boxes], box_half_extents=a.box_half_extents[boxes], box_yaw=a.box_yaw[boxes]))
+            self._visible = (
+                key,
+                ActorSet.unchecked(  # a subset of a checked set
+                    cylinder_xy=a.cylinder_xy[cylinders],
+                    cylinder_base_z=a.cylinder_base_z[cylinders],
+                    cylinder_height=a.cylinder_height[cylinders],
+                    cylinder_radius=a.cylinder_radius[cylinders],
+                    box_center=a.box_center[boxes],
+                    box_half_extents=a.box_half_extents[boxes],
+                    box_yaw=a.box_yaw[boxes],
+                ),
+            )
         return self._visible[1]
 
     # ----------------------------------------------------------------- one step
@@ -338,8 +392,9 @@ class PushWorld:
     # ----------------------------------------------------------------- internals
     def _place_agent(self, x: float, y: float, yaw: float) -> None:
         c = self._client
-        c.resetBasePositionAndOrientation(self.agent, [x, y, self._agent_z],
-                                          [0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)])
+        c.resetBasePositionAndOrientation(
+            self.agent, [x, y, self._agent_z], [0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)]
+        )
         c.resetBaseVelocity(self.agent, [0.0, 0.0, 0.0], [0.0, 0.0, 0.0])
 
     def _world_positions(self) -> np.ndarray:
@@ -374,14 +429,18 @@ class PushWorld:
         orientation = np.array([pose[1] for pose in poses], dtype=np.float64).reshape(-1, 4)
         if not (np.isfinite(position).all() and np.isfinite(orientation).all()):
             bad = int(np.flatnonzero(~np.isfinite(position).all(axis=1) | ~np.isfinite(orientation).all(axis=1))[0])
-            raise InteractiveError(f"PushWorld: object {bad} ({self.placement.kinds[bad].name}) has a non-finite pose "
-                                   f"{position[bad].tolist()} {orientation[bad].tolist()} (unstable physics)")
+            raise InteractiveError(
+                f"PushWorld: object {bad} ({self.placement.kinds[bad].name}) has a non-finite pose "
+                f"{position[bad].tolist()} {orientation[bad].tolist()} (unstable physics)"
+            )
         displacement, moving = 0.0, np.zeros(len(position), dtype=bool)
         if len(self._position) == len(position):
             step = np.hypot(position[:, 0] - self._position[:, 0], position[:, 1] - self._position[:, 1])
             displacement = float(np.dot(self._masses, step))
-            change = np.maximum(np.abs(position - self._position).max(axis=1, initial=0.0),
-                                np.abs(orientation - self._orientation).max(axis=1, initial=0.0))
+            change = np.maximum(
+                np.abs(position - self._position).max(axis=1, initial=0.0),
+                np.abs(orientation - self._orientation).max(axis=1, initial=0.0),
+            )
             moving = change > _REST
             if change.any():
                 self._changed()

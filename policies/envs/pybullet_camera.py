@@ -16,6 +16,7 @@ Actors (pedestrians) are drawn as pooled visual bodies: one cylinder or box body
 :class:`~scenekit.render.actors.ActorSet`, shapes created once per distinct size (rounded to 1 mm),
 moved each frame; unused pool bodies are parked far below the scene.
 """
+
 from __future__ import annotations
 
 import math
@@ -58,16 +59,19 @@ class PybulletDepthCamera:
         with tempfile.TemporaryDirectory(prefix="dynnav-pybullet-") as folder:
             path = os.path.join(folder, "scene.obj")
             _write_obj(path, scene.vertices, scene.faces)
-            shape = self._client.createVisualShape(pybullet.GEOM_MESH, fileName=path, meshScale=[1.0, 1.0, 1.0],
-                                                   rgbaColor=[0.7, 0.7, 0.7, 1.0])
+            shape = self._client.createVisualShape(
+                pybullet.GEOM_MESH, fileName=path, meshScale=[1.0, 1.0, 1.0], rgbaColor=[0.7, 0.7, 0.7, 1.0]
+            )
             if shape < 0:
-                raise DepthSensorError(f"scene {scene.name!r}: pybullet could not load the mesh "
-                                       f"({scene.triangle_count} triangles)")
+                raise DepthSensorError(
+                    f"scene {scene.name!r}: pybullet could not load the mesh ({scene.triangle_count} triangles)"
+                )
             self._scene_body = self._client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=shape)
         self._near = max(settings.min_depth, MIN_NEAR_PLANE)
         self._far = settings.max_depth
         self._projection = self._client.computeProjectionMatrixFOV(
-            fov=settings.vfov_deg, aspect=settings.width / settings.height, nearVal=self._near, farVal=self._far)
+            fov=settings.vfov_deg, aspect=settings.width / settings.height, nearVal=self._near, farVal=self._far
+        )
         self._pitch = math.radians(settings.pitch_deg)
         self._shapes: dict[tuple, int] = {}  # (kind, rounded size) -> visual shape id
         self._pool: dict[tuple, list[int]] = {}  # same key -> bodies
@@ -104,9 +108,14 @@ class PybulletDepthCamera:
         forward = (cy * cp, sy * cp, sp)
         up = (-cy * sp, -sy * sp, cp)
         view = self._client.computeViewMatrix(eye, [eye[k] + forward[k] for k in range(3)], up)
-        image = self._client.getCameraImage(s.width, s.height, view, self._projection,
-                                            renderer=self._pb.ER_TINY_RENDERER,
-                                            flags=self._pb.ER_NO_SEGMENTATION_MASK)
+        image = self._client.getCameraImage(
+            s.width,
+            s.height,
+            view,
+            self._projection,
+            renderer=self._pb.ER_TINY_RENDERER,
+            flags=self._pb.ER_NO_SEGMENTATION_MASK,
+        )
         buffer = np.asarray(image[3], dtype=np.float64).reshape(s.height, s.width)
         near, far = self._near, self._far
         depth = near * far / (far - (far - near) * buffer)
@@ -121,8 +130,9 @@ class PybulletDepthCamera:
             raise DepthSensorError(f"positions must be (B, 3) and yaws (B,), got {positions.shape} and {yaws.shape}")
         per_frame = actors if isinstance(actors, (list, tuple)) else [actors] * len(positions)
         if len(per_frame) != len(positions):
-            raise DepthSensorError(f"actors must hold one entry per frame: expected {len(positions)}, "
-                                   f"got {len(per_frame)}")
+            raise DepthSensorError(
+                f"actors must hold one entry per frame: expected {len(positions)}, got {len(per_frame)}"
+            )
         out = np.empty((len(positions), self.settings.height, self.settings.width), np.float32)
         for b in range(len(positions)):
             out[b] = self.render(positions[b], float(yaws[b]), per_frame[b])
@@ -142,15 +152,16 @@ class PybulletDepthCamera:
                 half_yaw = 0.5 * float(actors.box_yaw[k])
                 self._put(key, used, tuple(actors.box_center[k]), (0.0, 0.0, math.sin(half_yaw), math.cos(half_yaw)))
         for key, bodies in self._pool.items():
-            for body in bodies[used.get(key, 0):]:
+            for body in bodies[used.get(key, 0) :]:
                 self._client.resetBasePositionAndOrientation(body, _PARKED, (0.0, 0.0, 0.0, 1.0))
 
     def _put(self, key: tuple, used: dict, position, orientation) -> None:
         bodies = self._pool.setdefault(key, [])
         index = used.get(key, 0)
         if index == len(bodies):
-            bodies.append(self._client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=self._shape(key),
-                                                       basePosition=_PARKED))
+            bodies.append(
+                self._client.createMultiBody(baseMass=0.0, baseVisualShapeIndex=self._shape(key), basePosition=_PARKED)
+            )
         used[key] = index + 1
         self._client.resetBasePositionAndOrientation(bodies[index], [float(v) for v in position], orientation)
 
@@ -158,11 +169,13 @@ class PybulletDepthCamera:
         shape = self._shapes.get(key)
         if shape is None:
             if key[0] == "cylinder":
-                shape = self._client.createVisualShape(self._pb.GEOM_CYLINDER, radius=key[1], length=key[2],
-                                                       rgbaColor=[0.8, 0.5, 0.4, 1.0])
+                shape = self._client.createVisualShape(
+                    self._pb.GEOM_CYLINDER, radius=key[1], length=key[2], rgbaColor=[0.8, 0.5, 0.4, 1.0]
+                )
             else:
-                shape = self._client.createVisualShape(self._pb.GEOM_BOX, halfExtents=list(key[1:]),
-                                                       rgbaColor=[0.4, 0.5, 0.8, 1.0])
+                shape = self._client.createVisualShape(
+                    self._pb.GEOM_BOX, halfExtents=list(key[1:]), rgbaColor=[0.4, 0.5, 0.8, 1.0]
+                )
             self._shapes[key] = shape
         return shape
 

@@ -16,6 +16,7 @@ Scenes: ``--scenes`` names a dataset card (``procgen-mini``, or a ``.yaml`` path
 the scene ids, or a folder of meshes: its sub-folder named like the split when there is one
 (``scans/train/``, ``scans/val1/``), else every mesh under it (for any split).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -57,8 +58,15 @@ class SceneSet:
 
     def describe(self) -> dict:
         """Plain-data summary for config / metrics files."""
-        return {"source": self.source, "label": self.label, "split": self.split, "scene_ids": list(self.scene_ids),
-                "paths": list(self.paths), "navmesh_dir": self.navmesh_dir, "card": self.card_path}
+        return {
+            "source": self.source,
+            "label": self.label,
+            "split": self.split,
+            "scene_ids": list(self.scene_ids),
+            "paths": list(self.paths),
+            "navmesh_dir": self.navmesh_dir,
+            "card": self.card_path,
+        }
 
 
 def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | None = None) -> SceneSet:
@@ -99,7 +107,9 @@ def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | N
         files = {i: str(by_name[i]) for i in ids}
         label, card_path = path.resolve().name, None
     else:
-        looks_like_card = path.suffix in (".yaml", ".yml") or (path.suffix == "" and (CARDS_DIR / f"{path}.yaml").is_file())
+        looks_like_card = path.suffix in (".yaml", ".yml") or (
+            path.suffix == "" and (CARDS_DIR / f"{path}.yaml").is_file()
+        )
         if not looks_like_card:
             cards = sorted(p.stem for p in CARDS_DIR.glob("*.yaml"))
             raise ConfigError(f"--scenes {scenes!r}: no such folder or dataset card (cards: {', '.join(cards)})")
@@ -138,9 +148,9 @@ def prepare_scenes(scenes: SceneSet, progress: bool = True) -> SceneSet:
     """
     from tqdm import tqdm
 
+    from scenekit.navmesh import NavMeshSettings
     from scenekit.navmesh.cache import ensure_navmesh
     from scenekit.procgen.dataset_card import DatasetCardError, DatasetSplit, load_card
-    from scenekit.navmesh import NavMeshSettings
 
     navmesh_dir = Path(scenes.navmesh_dir)
     with _locked(navmesh_dir):
@@ -151,8 +161,13 @@ def prepare_scenes(scenes: SceneSet, progress: bool = True) -> SceneSet:
                 DatasetSplit(card, scenes.split, scenes.scene_ids).materialize(out, progress=progress)
             except DatasetCardError as error:
                 raise ConfigError(str(error)) from None
-        for path in tqdm(scenes.paths, desc=f"navmeshes {scenes.label}/{scenes.split}", unit="scene",
-                         disable=not progress, leave=False):  # fmt: skip
+        for path in tqdm(
+            scenes.paths,
+            desc=f"navmeshes {scenes.label}/{scenes.split}",
+            unit="scene",
+            disable=not progress,
+            leave=False,
+        ):
             ensure_navmesh(path, NavMeshSettings(), navmesh_dir)
     return scenes
 
@@ -174,10 +189,16 @@ def nav_env_config(
     from scenekit.render.depth import DepthSensorSettings
 
     depth = DepthSensorSettings(width=depth_size, height=depth_size, num_threads=1)
-    return NavEnvConfig(scenes=scenes.paths, episodes=None if episodes is None else str(episodes), task=task,
-                        pedestrians=pedestrians, seed=int(seed), depth=depth, navmesh_dir=scenes.navmesh_dir,
-                        episode_order="random" if episodes is None else "sequential")  # fmt: skip
-
+    return NavEnvConfig(
+        scenes=scenes.paths,
+        episodes=None if episodes is None else str(episodes),
+        task=task,
+        pedestrians=pedestrians,
+        seed=int(seed),
+        depth=depth,
+        navmesh_dir=scenes.navmesh_dir,
+        episode_order="random" if episodes is None else "sequential",
+    )
 
 
 def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | Path, progress: bool = True) -> Path:
@@ -189,13 +210,15 @@ def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | P
     checkpoint or baseline is evaluated. Cached as
     ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz`` (scenes must be prepared).
     """
-    from scenekit.navmesh.cache import ensure_navmesh
     from scenekit.episodes import EpisodeError, generate_episodes, save_episodes
     from scenekit.navmesh import NavMeshSettings
+    from scenekit.navmesh.cache import ensure_navmesh
 
     if isinstance(count, bool) or not isinstance(count, int) or count < 1:
         raise ConfigError(f"--episodes: expected an int >= 1, got {count!r}")
-    scope = "" if len(scenes.scene_ids) == 1 else f"-{hashlib.sha256(','.join(scenes.scene_ids).encode()).hexdigest()[:6]}"
+    scope = (
+        "" if len(scenes.scene_ids) == 1 else f"-{hashlib.sha256(','.join(scenes.scene_ids).encode()).hexdigest()[:6]}"
+    )
     path = Path(folder) / f"{scenes.label}-{scenes.split}{scope}-seed{seed}-n{count}.json.gz"
     if path.is_file():
         return path

@@ -42,7 +42,8 @@ center distance over the episode) and ``psc`` = 1 - (steps with a pedestrian wit
 
 InteractiveNav adds iGibson's (2021, ``InteractiveNavRandomTask``) metrics, computed by the pure
 functions :func:`kinematic_disturbance`, :func:`dynamic_disturbance`, :func:`effort_efficiency` and
-:func:`interactive_navigation_score`, with M = the robot's mass (``RobotSpec.mass``, LoCoBot 2.4 kg), p = ``path_length``, T the
+:func:`interactive_navigation_score`, with M = the robot's mass (``RobotSpec.mass``, LoCoBot 2.4 kg),
+p = ``path_length``, T the
 steps and g = 9.8 m/s^2:
 
 - ``kinematic_disturbance`` = M p / (M p + sum_i m_i d_i), d_i the 2-D distance object i moved over
@@ -57,6 +58,7 @@ steps and g = 9.8 m/s^2:
 Reward, success and episode end are PointNav's (the paper trained with the PointNav reward only);
 pushing an object is no collision (I_col counts the static scene only).
 """
+
 from __future__ import annotations
 
 import math
@@ -66,9 +68,23 @@ from typing import NamedTuple
 from scenekit.robot import LOCOBOT, RobotSpec
 from scenekit.settings import checked_keys
 
-__all__ = ["TaskError", "TaskSettings", "StepFacts", "StepOutcome", "NavTask", "PointNavTask", "SocialNavTask",
-           "InteractiveNavTask", "TASKS", "TERMINATIONS", "make_task", "kinematic_disturbance",
-           "dynamic_disturbance", "effort_efficiency", "interactive_navigation_score"]
+__all__ = [
+    "TaskError",
+    "TaskSettings",
+    "StepFacts",
+    "StepOutcome",
+    "NavTask",
+    "PointNavTask",
+    "SocialNavTask",
+    "InteractiveNavTask",
+    "TASKS",
+    "TERMINATIONS",
+    "make_task",
+    "kinematic_disturbance",
+    "dynamic_disturbance",
+    "effort_efficiency",
+    "interactive_navigation_score",
+]
 
 TERMINATIONS = ("success", "stopped_far", "pedestrian_collision", "timeout")
 #: kg: the LoCoBot's main body (its Kobuki base link in the public LoCoBot / Kobuki URDFs, "2.4/2.6 kg
@@ -122,8 +138,10 @@ class TaskSettings:
         if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
             raise TaskError(f"TaskSettings.max_steps must be an int >= 1, got {self.max_steps!r}")
         if not isinstance(self.end_on_pedestrian_collision, bool):
-            raise TaskError(f"TaskSettings.end_on_pedestrian_collision must be True or False, "
-                            f"got {self.end_on_pedestrian_collision!r}")
+            raise TaskError(
+                f"TaskSettings.end_on_pedestrian_collision must be True or False, "
+                f"got {self.end_on_pedestrian_collision!r}"
+            )
 
     @classmethod
     def from_dict(cls, values: dict) -> "TaskSettings":
@@ -136,8 +154,9 @@ def _number(settings, name: str, low: float, high: float, low_open: bool = False
     ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
     ok = ok and (value > low if low_open else value >= low) and value <= high
     if not ok:
-        raise TaskError(f"TaskSettings.{name} must be a number in {'(' if low_open else '['}{low:g}, {high:g}], "
-                        f"got {value!r}")
+        raise TaskError(
+            f"TaskSettings.{name} must be a number in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}"
+        )
     object.__setattr__(settings, name, float(value))
 
 
@@ -248,9 +267,14 @@ class NavTask:
             self._ped_close += facts.pedestrian_distance < s.personal_space
             self._ped_min = min(self._ped_min, facts.pedestrian_distance)
         success = bool(facts.stopped and facts.euclidean < s.success_radius)
-        reward = (self._previous - facts.geodesic - s.slack_penalty
-                  - s.backward_penalty * bool(facts.backward) - s.collision_penalty * bool(facts.collided)
-                  + s.success_reward * success)
+        reward = (
+            self._previous
+            - facts.geodesic
+            - s.slack_penalty
+            - s.backward_penalty * bool(facts.backward)
+            - s.collision_penalty * bool(facts.collided)
+            + s.success_reward * success
+        )
         self._previous = facts.geodesic
         self._geodesic = facts.geodesic
         termination = None
@@ -261,8 +285,13 @@ class NavTask:
         elif self._steps >= s.max_steps:
             termination = "timeout"
         self._ended = termination
-        return StepOutcome(float(reward), termination is not None and termination != "timeout",
-                           termination == "timeout", termination, success)
+        return StepOutcome(
+            float(reward),
+            termination is not None and termination != "timeout",
+            termination == "timeout",
+            termination,
+            success,
+        )
 
     @property
     def steps(self) -> int:
@@ -371,10 +400,16 @@ class InteractiveNavTask(NavTask):
         kinematic = kinematic_disturbance(mass, out["path_length"], self._displacement)
         dynamic = dynamic_disturbance(mass, self._steps, self._force)
         efficiency = effort_efficiency(kinematic, dynamic)
-        out.update(kinematic_disturbance=kinematic, dynamic_disturbance=dynamic, effort_efficiency=efficiency,
-                   ins=interactive_navigation_score(out["spl"], efficiency), objects=float(self._objects),
-                   object_mass_displacement=self._displacement, contact_force_sum=self._force,
-                   contact_steps=float(self._contact_steps))
+        out.update(
+            kinematic_disturbance=kinematic,
+            dynamic_disturbance=dynamic,
+            effort_efficiency=efficiency,
+            ins=interactive_navigation_score(out["spl"], efficiency),
+            objects=float(self._objects),
+            object_mass_displacement=self._displacement,
+            contact_force_sum=self._force,
+            contact_steps=float(self._contact_steps),
+        )
         return out
 
 

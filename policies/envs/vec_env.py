@@ -38,6 +38,7 @@ An env that raises (or returns a bad observation, a NaN) or a worker process tha
 ``SIGKILL``, out of memory) or stays silent too long (``timeout``) raises :class:`EnvWorkerError`
 naming the worker, the env and the original traceback or exit signal; the VecNavEnv then closes.
 """
+
 from __future__ import annotations
 
 import os
@@ -49,6 +50,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
+from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
 from policies.envs.workers import (
@@ -62,7 +64,7 @@ from policies.envs.workers import (
     plan_layout,
     start_workers,
 )
-from rsl_rl.env import VecEnv
+
 
 class VecNavEnvError(ValueError):
     """A bad VecNavEnv argument (count, action tensor, env index, factory); the message names it."""
@@ -72,8 +74,9 @@ class EnvWorkerError(RuntimeError):
     """An environment worker failed: ``worker`` (index, None in-process), ``env_index`` (None if
     unknown), ``details`` (the original exception and traceback, or the exit status)."""
 
-    def __init__(self, message: str, worker: int | None = None, env_index: int | None = None,
-                 details: str = "") -> None:  # fmt: skip
+    def __init__(
+        self, message: str, worker: int | None = None, env_index: int | None = None, details: str = ""
+    ) -> None:
         super().__init__(message)
         self.worker, self.env_index, self.details = worker, env_index, details
 
@@ -123,8 +126,12 @@ class VecNavEnv(VecEnv):
         self._block = None
         self._arrays: dict[str, np.ndarray] = {}
         self._local: EnvSlice | None = None
-        for name, value, low in (("num_envs", num_envs, 1), ("seed", seed, 0),
-                                 ("max_episode_length", max_episode_length, 1), ("num_actions", num_actions, 1)):
+        for name, value, low in (
+            ("num_envs", num_envs, 1),
+            ("seed", seed, 0),
+            ("max_episode_length", max_episode_length, 1),
+            ("num_actions", num_actions, 1),
+        ):
             if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < low:
                 raise VecNavEnvError(f"VecNavEnv {name}: expected an int >= {low}, got {value!r}")
         if num_workers is None:
@@ -142,9 +149,11 @@ class VecNavEnv(VecEnv):
             try:
                 pickle.dumps(make_env)
             except Exception as error:
-                raise VecNavEnvError(f"VecNavEnv make_env {make_env!r} cannot be pickled for the worker processes "
-                                 f"({error}); use a module-level function or class instance, or a "
-                                 "functools.partial of one") from error
+                raise VecNavEnvError(
+                    f"VecNavEnv make_env {make_env!r} cannot be pickled for the worker processes "
+                    f"({error}); use a module-level function or class instance, or a "
+                    "functools.partial of one"
+                ) from error
         self.num_envs = int(num_envs)
         self.num_workers = min(int(num_workers), self.num_envs)
         self.num_actions = int(num_actions)
@@ -152,9 +161,14 @@ class VecNavEnv(VecEnv):
         self.seed = int(seed)
         self.device = torch.device(device)
         self.timeout, self.startup_timeout = timeout, startup_timeout
-        self.cfg = {"num_envs": self.num_envs, "num_workers": self.num_workers, "seed": self.seed,
-                    "max_episode_length": self.max_episode_length, "num_actions": self.num_actions,
-                    "make_env": repr(make_env)}  # fmt: skip
+        self.cfg = {
+            "num_envs": self.num_envs,
+            "num_workers": self.num_workers,
+            "seed": self.seed,
+            "max_episode_length": self.max_episode_length,
+            "num_actions": self.num_actions,
+            "make_env": repr(make_env),
+        }
         self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
         self.slices = env_slices(self.num_envs, max(self.num_workers, 1))
         """Env index range of each worker."""
@@ -190,8 +204,10 @@ class VecNavEnv(VecEnv):
         self._check_open()
         actions = torch.as_tensor(actions)
         if tuple(actions.shape) != (self.num_envs, self.num_actions):
-            raise VecNavEnvError(f"VecNavEnv.step: expected actions of shape ({self.num_envs}, {self.num_actions}), "
-                             f"got {tuple(actions.shape)}")  # fmt: skip
+            raise VecNavEnvError(
+                f"VecNavEnv.step: expected actions of shape ({self.num_envs}, {self.num_actions}), "
+                f"got {tuple(actions.shape)}"
+            )
         actions = actions.detach().to("cpu", torch.float32).numpy()
         if not np.isfinite(actions).all():
             bad = np.flatnonzero(~np.isfinite(actions).all(axis=1)).tolist()
@@ -326,10 +342,14 @@ class VecNavEnv(VecEnv):
         specs = self._collect("start")
         for worker, spec in enumerate(specs):
             if spec != specs[0]:
-                raise self._fail(EnvWorkerError(
-                    f"VecNavEnv worker {worker}: env {self.slices[worker][0]} observes {spec}, but env 0 observes "
-                    f"{specs[0]}; every env must have the same observation keys, shapes and dtypes",
-                    worker=worker, env_index=self.slices[worker][0]))  # fmt: skip
+                raise self._fail(
+                    EnvWorkerError(
+                        f"VecNavEnv worker {worker}: env {self.slices[worker][0]} observes {spec}, but env 0 observes "
+                        f"{specs[0]}; every env must have the same observation keys, shapes and dtypes",
+                        worker=worker,
+                        env_index=self.slices[worker][0],
+                    )
+                )
         self._spec = specs[0]
         layout = plan_layout(self.num_envs, self.num_workers, self.num_actions, self._spec)
         self._block = shared_memory.SharedMemory(create=True, size=layout["nbytes"])
@@ -384,10 +404,14 @@ class VecNavEnv(VecEnv):
             if not ready:
                 silent = sorted(waiting.values())
                 names = ", ".join(f"{w} ({_where(self._current_env(w), self.slices[w])})" for w in silent)
-                raise self._fail(EnvWorkerError(
-                    f"VecNavEnv worker{'s' * (len(silent) > 1)} {names} did not answer {what} within {timeout} s "
-                    "(hung; if the env is only slow, raise VecNavEnv's timeout / startup_timeout)",
-                    worker=silent[0], env_index=self._current_env(silent[0])))  # fmt: skip
+                raise self._fail(
+                    EnvWorkerError(
+                        f"VecNavEnv worker{'s' * (len(silent) > 1)} {names} did not answer {what} within {timeout} s "
+                        "(hung; if the env is only slow, raise VecNavEnv's timeout / startup_timeout)",
+                        worker=silent[0],
+                        env_index=self._current_env(silent[0]),
+                    )
+                )
             for item in ready:
                 if item in waiting:
                     worker = waiting[item]
@@ -413,11 +437,17 @@ class VecNavEnv(VecEnv):
         process = self._workers[worker]
         cause = cause or exit_cause(process)
         env_index = self._current_env(worker)
-        return EnvWorkerError(f"VecNavEnv worker {worker} (pid {process.pid}, {_where(env_index, self.slices[worker])}) "
-                              f"died during {what}: {cause}", worker=worker, env_index=env_index, details=cause)
+        return EnvWorkerError(
+            f"VecNavEnv worker {worker} (pid {process.pid}, {_where(env_index, self.slices[worker])}) "
+            f"died during {what}: {cause}",
+            worker=worker,
+            env_index=env_index,
+            details=cause,
+        )
 
-    def _env_error(self, worker: int | None, env_index: int | None, summary: str, trace: str,
-                   what: str) -> EnvWorkerError:  # fmt: skip
+    def _env_error(
+        self, worker: int | None, env_index: int | None, summary: str, trace: str, what: str
+    ) -> EnvWorkerError:
         place = "in-process" if worker is None else f"worker {worker}"
         if env_index is None:
             summary = f"{what} failed: {summary}"
@@ -435,7 +465,7 @@ class VecNavEnv(VecEnv):
 
 
 def _where(env_index: int | None, indices: range) -> str:
-    """"in env 3" when the env is known, else the worker's envs: "env 2" / "envs 2-3"."""
+    """ "in env 3" when the env is known, else the worker's envs: "env 2" / "envs 2-3"."""
     if env_index is not None:
         return f"in env {env_index}"
     return f"envs {indices.start}-{indices.stop - 1}" if len(indices) > 1 else f"env {indices.start}"

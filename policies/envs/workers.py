@@ -44,8 +44,10 @@ main -> worker                      worker -> main (after writing the shared buf
 
 Any failure answers ``("error", env_index or None, summary, traceback text or "")``,
 after which the worker waits for ``close``. Seeds: episode ``e`` of env ``i`` is reset with
-:func:`scenekit.seeding.training_episode_seed` ``(seed, i, e)``, so a rollout does not depend on how envs are spread over workers.
+:func:`scenekit.seeding.training_episode_seed` ``(seed, i, e)``, so a rollout does not depend on how envs
+are spread over workers.
 """
+
 from __future__ import annotations
 
 import math
@@ -97,11 +99,16 @@ def env_slices(num_envs: int, num_workers: int) -> list[range]:
 def plan_layout(num_envs: int, num_workers: int, num_actions: int, obs_spec: Mapping[str, tuple]) -> dict:
     """Offsets of the shared arrays: ``{name: (byte offset, shape, dtype str)}`` plus ``"nbytes"``."""
     arrays = {f"obs/{key}": ((num_envs, *shape), dtype) for key, (shape, dtype) in obs_spec.items()}
-    arrays.update({
-        "reward": ((num_envs,), "float32"), "terminated": ((num_envs,), "bool"),
-        "truncated": ((num_envs,), "bool"), "action": ((num_envs, num_actions), "float32"),
-        "force_truncate": ((num_envs,), "bool"), "progress": ((num_workers,), "int64"),
-    })  # fmt: skip
+    arrays.update(
+        {
+            "reward": ((num_envs,), "float32"),
+            "terminated": ((num_envs,), "bool"),
+            "truncated": ((num_envs,), "bool"),
+            "action": ((num_envs, num_actions), "float32"),
+            "force_truncate": ((num_envs,), "bool"),
+            "progress": ((num_workers,), "int64"),
+        }
+    )
     layout: dict = {}
     offset = 0
     for name, (shape, dtype) in arrays.items():
@@ -125,8 +132,11 @@ def array_views(buffer: memoryview, layout: Mapping) -> dict[str, np.ndarray]:
 def observation_spec(obs: Mapping, env_index: int) -> dict[str, tuple]:
     """``{key: (shape, dtype str)}`` of one observation dict; raises :class:`EnvFailure` on a non-dict."""
     if not isinstance(obs, Mapping) or not obs:
-        raise EnvFailure(env_index, f"env {env_index}: reset() returned observation {type(obs).__name__}, "
-                                    "expected a non-empty dict of numpy arrays")  # fmt: skip
+        raise EnvFailure(
+            env_index,
+            f"env {env_index}: reset() returned observation {type(obs).__name__}, "
+            "expected a non-empty dict of numpy arrays",
+        )
     return {str(key): (np.shape(value), np.asarray(value).dtype.str) for key, value in obs.items()}
 
 
@@ -267,18 +277,26 @@ class EnvSlice:
         index = self.indices[slot]
         if type(obs) is not dict and not isinstance(obs, Mapping) or obs.keys() != self.spec.keys():
             keys = sorted(obs) if isinstance(obs, Mapping) else type(obs).__name__
-            raise EnvFailure(index, f"env {index}: {where}() returned observation keys {keys}, "
-                                    f"expected {sorted(self.spec)} (those of env {self.indices[0]}'s first reset)")
+            raise EnvFailure(
+                index,
+                f"env {index}: {where}() returned observation keys {keys}, "
+                f"expected {sorted(self.spec)} (those of env {self.indices[0]}'s first reset)",
+            )
         for key, (shape, dtype) in self._expected:
             value = obs[key]
             if type(value) is not np.ndarray or value.shape != shape or value.dtype != dtype:
                 got = (np.shape(value), np.asarray(value).dtype.str)
-                raise EnvFailure(index, f"env {index}: {where}() returned obs[{key!r}] of shape/dtype {got}, "
-                                        f"expected {self.spec[key]}")  # fmt: skip
+                raise EnvFailure(
+                    index,
+                    f"env {index}: {where}() returned obs[{key!r}] of shape/dtype {got}, expected {self.spec[key]}",
+                )
             # the sum is finite when every value is (one pass, no temporary); else check exactly
             if dtype.kind == "f" and not math.isfinite(value.sum()) and not np.isfinite(value).all():
-                raise EnvFailure(index, f"env {index}: {where}() returned non-finite values in obs[{key!r}] "
-                                        f"(episode {self.episodes[slot]})")  # fmt: skip
+                raise EnvFailure(
+                    index,
+                    f"env {index}: {where}() returned non-finite values in obs[{key!r}] "
+                    f"(episode {self.episodes[slot]})",
+                )
 
     def _store(self, slot: int, obs: Mapping, where: str) -> None:
         """Check ``obs`` and write it into its row of the shared arrays."""
@@ -365,8 +383,15 @@ def _error_reply(error: Exception) -> tuple:
     return ("error", None, f"{type(error).__name__}: {error}", "".join(traceback.format_exception(error)))
 
 
-def start_workers(make_env: Callable, slices: Sequence[range], seed: int, start_method: str,
-                  preload: Sequence[str], processes: list, conns: list) -> None:  # fmt: skip
+def start_workers(
+    make_env: Callable,
+    slices: Sequence[range],
+    seed: int,
+    start_method: str,
+    preload: Sequence[str],
+    processes: list,
+    conns: list,
+) -> None:
     """Start one worker process per env slice, appending each process and its Pipe end as it starts."""
     context = multiprocessing.get_context(start_method)
     if start_method == "forkserver":
@@ -374,8 +399,12 @@ def start_workers(make_env: Callable, slices: Sequence[range], seed: int, start_
         context.set_forkserver_preload([*preload, _factory_module(make_env)])
     for worker, indices in enumerate(slices):
         parent, child = context.Pipe()
-        process = context.Process(target=worker_main, args=(child, make_env, list(indices), seed, worker),
-                                  name=f"VecNavEnv-worker-{worker}", daemon=True)  # fmt: skip
+        process = context.Process(
+            target=worker_main,
+            args=(child, make_env, list(indices), seed, worker),
+            name=f"VecNavEnv-worker-{worker}",
+            daemon=True,
+        )
         process.start()
         child.close()
         processes.append(process)

@@ -30,6 +30,7 @@ overlap the boxes by up to one fine cell): :meth:`World.place` pushes it out whe
 island, and moves that would make it worse are refused. Turning in place never collides (the body
 is round).
 """
+
 from __future__ import annotations
 
 import functools
@@ -39,14 +40,34 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from policies.envs.proxy import (
+    CollisionProxy,
+    CollisionProxyError,
+    blocked_cells,
+    build_collision_proxy,
+    island_floor,
+    island_reach,
+    merge_rectangles,
+    obstacle_cells,
+)
 from scenekit.robot import LOCOBOT
 from scenekit.settings import check_int, check_real
-from policies.envs.proxy import (CollisionProxy, CollisionProxyError, blocked_cells, build_collision_proxy, island_floor,
-                                 island_reach, merge_rectangles, obstacle_cells)
 
-__all__ = ["WorldError", "CollisionProxyError", "WorldSettings", "pybullet_client", "proxy_boxes", "World", "CollisionProxy",
-           "build_collision_proxy", "island_floor", "obstacle_cells", "island_reach", "blocked_cells",
-           "merge_rectangles"]
+__all__ = [
+    "WorldError",
+    "CollisionProxyError",
+    "WorldSettings",
+    "pybullet_client",
+    "proxy_boxes",
+    "World",
+    "CollisionProxy",
+    "build_collision_proxy",
+    "island_floor",
+    "obstacle_cells",
+    "island_reach",
+    "blocked_cells",
+    "merge_rectangles",
+]
 
 
 def disconnect_client(owner) -> None:
@@ -93,7 +114,6 @@ def pybullet_client():
         os.close(saved)
 
 
-
 class WorldError(ValueError):
     """A collision world setting or use is bad; the message names the setting / scene and why."""
 
@@ -132,7 +152,6 @@ class WorldSettings:
             check_int("WorldSettings", name, getattr(self, name), low, high, WorldError)
 
 
-
 def proxy_boxes(client, proxy: CollisionProxy, agent_height: float, maximal: bool = False) -> list[int]:
     """The static box bodies of ``proxy`` in pybullet ``client``: one per rectangle, z in
     ``[-agent_height / 2, 3 agent_height / 2]`` (the agent spans ``[0, agent_height]``).
@@ -155,16 +174,18 @@ def proxy_boxes(client, proxy: CollisionProxy, agent_height: float, maximal: boo
         for (hx, hy), (cx, cy) in zip(half.tolist(), center.tolist()):
             shape = shapes.get((hx, hy))
             if shape is None:
-                shape = shapes[(hx, hy)] = client.createCollisionShape(pybullet.GEOM_BOX,
-                                                                       halfExtents=[hx, hy, agent_height])
+                shape = shapes[(hx, hy)] = client.createCollisionShape(
+                    pybullet.GEOM_BOX, halfExtents=[hx, hy, agent_height]
+                )
             bodies.append(client.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=[cx, cy, z]))
     else:
         for size, (cx, cy) in zip(map(tuple, half.tolist()), center.tolist()):
             shapes.setdefault(size, []).append([cx, cy, z])
         for (hx, hy), positions in shapes.items():
             shape = client.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[hx, hy, agent_height])
-            made = client.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape, batchPositions=positions,
-                                          useMaximalCoordinates=True)
+            made = client.createMultiBody(
+                baseMass=0.0, baseCollisionShapeIndex=shape, batchPositions=positions, useMaximalCoordinates=True
+            )
             bodies.extend([made] if isinstance(made, int) else made)
     if min(bodies, default=0) < 0:
         raise WorldError(f"scene {proxy.scene_name!r} island {proxy.island}: pybullet refused a proxy box")
@@ -185,8 +206,12 @@ class World:
     :meth:`move` every step. Positions are (2,) float64 (x, y), meters, world frame.
     """
 
-    def __init__(self, agent_radius: float = LOCOBOT.radius, agent_height: float = LOCOBOT.height,
-                 settings: WorldSettings = WorldSettings()):
+    def __init__(
+        self,
+        agent_radius: float = LOCOBOT.radius,
+        agent_height: float = LOCOBOT.height,
+        settings: WorldSettings = WorldSettings(),
+    ):
         import pybullet
 
         for name, value in (("agent_radius", agent_radius), ("agent_height", agent_height)):
@@ -200,11 +225,13 @@ class World:
         self._closest = functools.partial(pybullet.getClosestPoints, physicsClientId=cid)
         self._reset_pose = functools.partial(pybullet.resetBasePositionAndOrientation, physicsClientId=cid)
         self._overlapping = functools.partial(pybullet.getOverlappingObjects, physicsClientId=cid)
-        shape = self._client.createCollisionShape(pybullet.GEOM_CYLINDER, radius=self.agent_radius,
-                                                  height=self.agent_height)
+        shape = self._client.createCollisionShape(
+            pybullet.GEOM_CYLINDER, radius=self.agent_radius, height=self.agent_height
+        )
         self._z = 0.5 * self.agent_height  # the agent's center height in the flat world
-        self.agent = self._client.createMultiBody(baseMass=0.0, baseCollisionShapeIndex=shape,
-                                                  basePosition=[0.0, 0.0, self._z])
+        self.agent = self._client.createMultiBody(
+            baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=[0.0, 0.0, self._z]
+        )
         self._bodies: OrderedDict = OrderedDict()  # id(proxy) -> (proxy, frozenset of its box bodies)
         self.proxy: CollisionProxy | None = None
         self._static: frozenset = frozenset()
@@ -234,7 +261,8 @@ class World:
 
     # ----------------------------------------------------------------- queries
     def clearance(self, xy, search: float = 1.0) -> float:
-        """Signed distance from the agent body at ``xy`` to the nearest proxy box, meters (``search`` if none nearer)."""
+        """Signed distance from the agent body at ``xy`` to the nearest proxy box, meters (``search`` if none
+        nearer)."""
         self._require()
         contacts = self._query(float(xy[0]), float(xy[1]), search)
         return min((c[8] for c in contacts), default=float(search))
@@ -317,4 +345,3 @@ class World:
             push = (skin - depth) / norm
             x, y = x + nx * push, y + ny * push
         return x, y, False  # not reached
-

@@ -9,6 +9,7 @@
 
 Names are imported on first use.
 """
+
 _LAZY = {
     "EvalRequest": "policies.evaluate.request",
     "pick_checkpoint": "policies.evaluate.request",

@@ -17,16 +17,13 @@ Episode ``k`` of the file is run with ``reset(seed=evaluation_episode_seed(seed,
 options={"episode_index": k})`` (the seed draws its pedestrians), so results do not depend on how
 episodes are spread over the ``workers`` processes.
 """
+
 from __future__ import annotations
 
-import hashlib
-import json
 import math
 import multiprocessing
-import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -68,7 +65,7 @@ class _CheckpointPolicy:
 
         from augment import parse_stack
         from policies.config import OBS_GROUPS, ModelConfig
-        from policies.models import DeterministicPolicy, DepthLSTMModel
+        from policies.models import DepthLSTMModel, DeterministicPolicy
 
         torch.set_num_threads(1)
         saved = torch.load(spec.checkpoint, map_location="cpu", weights_only=True)
@@ -117,7 +114,9 @@ def build_policy(spec: PolicySpec):
     return _RandomPolicy() if spec.kind == "random" else _ForwardPolicy()
 
 
-def run_episodes(spec: PolicySpec, env_config, indices: Sequence[int], seed: int, keep: Sequence[int] = ()) -> list[dict]:
+def run_episodes(
+    spec: PolicySpec, env_config, indices: Sequence[int], seed: int, keep: Sequence[int] = ()
+) -> list[dict]:
     """Run episodes ``indices`` of ``env_config.episodes`` with one NavEnv; their records.
 
     Records: ``index``, ``episode_id``, ``scene_id``, ``termination``, ``seed`` and the task's metrics;
@@ -145,8 +144,14 @@ def run_episodes(spec: PolicySpec, env_config, indices: Sequence[int], seed: int
                         people.append(info["pedestrian_positions"][:, :2].tolist())
                 if terminated or truncated:
                     break
-            record = {"index": int(index), "episode_id": str(info["episode_id"]), "scene_id": info["scene_id"],
-                      "termination": info.get("termination"), "seed": reset_seed, **info.get("episode", {})}
+            record = {
+                "index": int(index),
+                "episode_id": str(info["episode_id"]),
+                "scene_id": info["scene_id"],
+                "termination": info.get("termination"),
+                "seed": reset_seed,
+                **info.get("episode", {}),
+            }
             if index in keep:
                 record["agent_xy"] = track
                 record["goal_xy"] = env.episode.goal_position[:2].tolist()
@@ -170,8 +175,15 @@ def evaluation_pool(workers: int) -> ProcessPoolExecutor | None:
     return ProcessPoolExecutor(max_workers=workers, mp_context=context)
 
 
-def run_all(spec: PolicySpec, env_config, count: int, seed: int, workers: int, keep: Sequence[int] = (),
-            pool: ProcessPoolExecutor | None = None) -> list[dict]:  # fmt: skip
+def run_all(
+    spec: PolicySpec,
+    env_config,
+    count: int,
+    seed: int,
+    workers: int,
+    keep: Sequence[int] = (),
+    pool: ProcessPoolExecutor | None = None,
+) -> list[dict]:
     """Episodes ``0 .. count-1`` over ``workers`` processes (0: this process), records in index order.
 
     ``pool``: an :func:`evaluation_pool` to run in (made and shut down here when None).

@@ -9,6 +9,7 @@ start as a green disc and the goal as a gold star inside its 0.2 m success circl
 matplotlib runs through its Agg canvas on a private ``Figure`` (no pyplot, no global
 state), so plots can be written from worker processes without a display.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,9 +49,19 @@ def _points(value, name: str, ndim: int, optional: bool = False):
     return arr[..., :2]
 
 
-def plot_episode(navmesh, agent_xy, pedestrian_xy, goal_xy, out_png, start_xy=None, title=None,
-                 island: int | None = None, size_px: tuple[int, int] = (640, 640), dpi: int = 100,
-                 legend: bool = True) -> Path:
+def plot_episode(
+    navmesh,
+    agent_xy,
+    pedestrian_xy,
+    goal_xy,
+    out_png,
+    start_xy=None,
+    title=None,
+    island: int | None = None,
+    size_px: tuple[int, int] = (640, 640),
+    dpi: int = 100,
+    legend: bool = True,
+) -> Path:
     """Write a top-down PNG of one episode.
 
     Parameters
@@ -99,12 +110,12 @@ def plot_episode(navmesh, agent_xy, pedestrian_xy, goal_xy, out_png, start_xy=No
     goal = _points(goal_xy, "goal_xy", 1)
     start = agent[0] if start_xy is None else _points(start_xy, "start_xy", 1)
     if peds is not None and peds.shape[0] != agent.shape[0]:
-        raise EpisodePlotError(f"pedestrian_xy must hold T = {agent.shape[0]} steps like agent_xy, "
-                               f"got {peds.shape[0]}")
+        raise EpisodePlotError(f"pedestrian_xy must hold T = {agent.shape[0]} steps like agent_xy, got {peds.shape[0]}")
     width, height = (int(v) for v in size_px)
     if not (64 <= width <= 4096 and 64 <= height <= 4096) or not 20 <= int(dpi) <= 600:
-        raise EpisodePlotError(f"size_px must be (width, height) in 64..4096 pixels and dpi in 20..600, "
-                               f"got {size_px!r}, {dpi!r}")
+        raise EpisodePlotError(
+            f"size_px must be (width, height) in 64..4096 pixels and dpi in 20..600, got {size_px!r}, {dpi!r}"
+        )
 
     islands = island_map(navmesh)  # (ny, nx), row 0 = lowest y
     cs, (x0, y0) = navmesh.cell_size, navmesh.origin
@@ -151,10 +162,13 @@ def plot_episode(navmesh, agent_xy, pedestrian_xy, goal_xy, out_png, start_xy=No
     axes.set_ylabel("y (m)")
     if title:
         axes.set_title(title)
-    handles = [Line2D([], [], color=AGENT_COLOR, linewidth=2.2, label="agent"),
-               Line2D([], [], marker="o", linestyle="", color=START_COLOR, markeredgecolor="black", label="start"),
-               Line2D([], [], marker="*", linestyle="", color=GOAL_COLOR, markeredgecolor="black",
-                      markersize=12, label="goal")]
+    handles = [
+        Line2D([], [], color=AGENT_COLOR, linewidth=2.2, label="agent"),
+        Line2D([], [], marker="o", linestyle="", color=START_COLOR, markeredgecolor="black", label="start"),
+        Line2D(
+            [], [], marker="*", linestyle="", color=GOAL_COLOR, markeredgecolor="black", markersize=12, label="goal"
+        ),
+    ]
     if peds is not None:
         handles.insert(1, Line2D([], [], color=PEDESTRIAN_COLOR, linewidth=1.5, label="pedestrians"))
     if legend:
@@ -195,6 +209,5 @@ def save_depth_gif(frames, path, fps: float = 10.0) -> Path:
     images = [Image.fromarray(frame) for frame in np.round(frames * 255).astype(np.uint8)]
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(out, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(round(1000 / fps)), loop=0)
+    images[0].save(out, format="GIF", save_all=True, append_images=images[1:], duration=int(round(1000 / fps)), loop=0)
     return out

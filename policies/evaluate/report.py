@@ -2,7 +2,7 @@
 
 Inputs are plain files, so a report can be written long after the run:
 
-- ``RUN/progress.csv`` (:data:`PROGRESS_COLUMNS`, one row per PPO update, written by
+- ``RUN/progress.csv`` (:data:`policies.train.callbacks.PROGRESS_COLUMNS`, one row per PPO update, written by
   :class:`policies.train.callbacks.ProgressLog`); when it is missing, the TensorBoard scalars in
   ``RUN/tensorboard`` (rsl-rl's ``Episode/success``, ``Train/mean_reward``) are read instead;
 - ``metrics.json`` of evaluations (:func:`policies.evaluate.run.summarize`): per metric ``{"mean", "std"}``.
@@ -10,6 +10,7 @@ Inputs are plain files, so a report can be written long after the run:
 Figures are written with matplotlib's Agg backend (no display needed); trajectory maps come from
 :mod:`policies.evaluate.plots`.
 """
+
 from __future__ import annotations
 
 import csv
@@ -19,16 +20,20 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from policies.train.callbacks import PROGRESS_COLUMNS
-
-
 #: Metrics shown in tables, in this order, with their column titles (others follow, by name).
 TABLE_METRICS = {
-    "success": "Success", "spl": "SPL", "psc": "PSC", "collisions": "Collisions",
-    "pedestrian_collisions": "Ped. collisions", "effort_efficiency": "EE", "ins": "INS",
-    "geodesic_distance": "Start geodesic (m)", "distance_to_goal": "Dist. to goal (m)", "path_length": "Path (m)",
+    "success": "Success",
+    "spl": "SPL",
+    "psc": "PSC",
+    "collisions": "Collisions",
+    "pedestrian_collisions": "Ped. collisions",
+    "effort_efficiency": "EE",
+    "ins": "INS",
+    "geodesic_distance": "Start geodesic (m)",
+    "distance_to_goal": "Dist. to goal (m)",
+    "path_length": "Path (m)",
     "steps": "Steps",
-}  # fmt: skip
+}
 
 
 class ReportError(ValueError):
@@ -158,7 +163,9 @@ def plot_learning_curve(
 
 
 # ----- metric tables -----
-def metrics_table(rows: Mapping[str, Mapping[str, Mapping[str, float]]], episodes: Mapping[str, int] | None = None) -> str:
+def metrics_table(
+    rows: Mapping[str, Mapping[str, Mapping[str, float]]], episodes: Mapping[str, int] | None = None
+) -> str:
     """A markdown table, one row per label: ``mean ± std`` of each metric.
 
     Parameters
@@ -184,8 +191,12 @@ def write_metrics_markdown(path: str | Path, title: str, summary: Mapping, detai
     """``metrics.md`` of one evaluation: a title, the settings (``details``) and the metric table."""
     lines = [f"# {title}", ""]
     lines += [f"- {key}: {value}" for key, value in details.items()]
-    lines += ["", metrics_table({summary.get("label", "policy"): summary["metrics"]},
-                                {summary.get("label", "policy"): summary["episodes"]})]  # fmt: skip
+    lines += [
+        "",
+        metrics_table(
+            {summary.get("label", "policy"): summary["metrics"]}, {summary.get("label", "policy"): summary["episodes"]}
+        ),
+    ]
     terminations = summary.get("terminations")
     if terminations:
         lines += ["Episode ends: " + ", ".join(f"{name} {count}" for name, count in terminations.items()), ""]
@@ -214,8 +225,12 @@ def write_comparison_report(
     """
     path = Path(path)
     lines = [f"# {title}", "", *intro, ""]
-    lines.append(metrics_table({label: summary["metrics"] for label, summary in results.items()},
-                               {label: summary["episodes"] for label, summary in results.items()}))  # fmt: skip
+    lines.append(
+        metrics_table(
+            {label: summary["metrics"] for label, summary in results.items()},
+            {label: summary["episodes"] for label, summary in results.items()},
+        )
+    )
     for caption, image in dict(images).items():
         image = Path(image)
         try:

@@ -4,6 +4,7 @@
 (run folder, checkpoint, task, scenes, split, episodes file: light work only); a bad one raises
 :class:`policies.errors.UsageError`. :func:`pick_checkpoint` resolves ``--checkpoint``.
 """
+
 from __future__ import annotations
 
 import json
@@ -18,6 +19,7 @@ from policies.evaluate.episodes import BASELINES
 from policies.train.checkpoints import CHECKPOINT_NAME, latest_checkpoint
 
 __all__ = ["EvalRequest", "pick_checkpoint"]
+
 
 @dataclass
 class EvalRequest:
@@ -91,7 +93,8 @@ class EvalRequest:
             if chosen_on == split:
                 note += f"; evaluating on the selection split {split} overstates it (the paper reports val2)"
         suffix = ("" if run is not None and task == run.task else f"-{task}") + (
-            "" if args.pedestrians is None else f"-ped{args.pedestrians}")
+            "" if args.pedestrians is None else f"-ped{args.pedestrians}"
+        )
         if select:
             out = run_dir / "eval" / f"select-{split}{suffix}"
         elif getattr(args, "out", None):
@@ -100,13 +103,26 @@ class EvalRequest:
             out = run_dir / "eval" / f"{split}-{checkpoint.stem}{suffix}"
         else:
             out = Path("runs") / "eval" / f"{baseline}-{Path(scenes).stem}-{split}{suffix}"
-        return cls(kind="checkpoint" if run is not None else baseline, split=split, scenes=scenes,
-                   data_dir=data_dir, task=task, depth_size=run.depth_size if run else (depth or 64),
-                   out_dir=str(out), episodes=args.episodes, pedestrians=args.pedestrians, seed=args.seed,
-                   workers=args.workers, plots=0 if select else args.plots, episodes_file=args.episodes_file,
-                   run_dir=None if run_dir is None else str(run_dir),
-                   checkpoint=None if checkpoint is None else str(checkpoint), run=run,
-                   quiet=args.quiet, note=note)  # fmt: skip
+        return cls(
+            kind="checkpoint" if run is not None else baseline,
+            split=split,
+            scenes=scenes,
+            data_dir=data_dir,
+            task=task,
+            depth_size=run.depth_size if run else (depth or 64),
+            out_dir=str(out),
+            episodes=args.episodes,
+            pedestrians=args.pedestrians,
+            seed=args.seed,
+            workers=args.workers,
+            plots=0 if select else args.plots,
+            episodes_file=args.episodes_file,
+            run_dir=None if run_dir is None else str(run_dir),
+            checkpoint=None if checkpoint is None else str(checkpoint),
+            run=run,
+            quiet=args.quiet,
+            note=note,
+        )
 
 
 def pick_checkpoint(run_dir: str | Path, choice: str = "auto") -> Path:

@@ -17,6 +17,7 @@ Layout inside a run folder::
     RUN/selected.json                                           the pick and every candidate
     RUN/eval/val2-model_0040/{metrics.json, metrics.md, episodes.jsonl, trajectories/}
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -103,10 +104,19 @@ def evaluate(
     seconds = time.perf_counter() - start
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"label": label, **summarize(records), **dict(details or {}), "policy": spec.kind,
-               "checkpoint": spec.checkpoint, "task": env_config.task, "pedestrians": pedestrians_of(env_config),
-               "seed": seed, "episodes_file": env_config.episodes, "episodes_sha256": file_sha256(env_config.episodes),
-               "wall_seconds": round(seconds, 2)}  # fmt: skip
+    summary = {
+        "label": label,
+        **summarize(records),
+        **dict(details or {}),
+        "policy": spec.kind,
+        "checkpoint": spec.checkpoint,
+        "task": env_config.task,
+        "pedestrians": pedestrians_of(env_config),
+        "seed": seed,
+        "episodes_file": env_config.episodes,
+        "episodes_sha256": file_sha256(env_config.episodes),
+        "wall_seconds": round(seconds, 2),
+    }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     with open(out / "episodes.jsonl", "w") as handle:
         for record in records:
@@ -135,12 +145,23 @@ def _plot(records: Sequence[Mapping], env_config, folder: Path, navmeshes: Mappi
             continue
         scene = record["scene_id"]
         if scene not in navmeshes:
-            navmeshes = {**navmeshes, scene: ensure_navmesh(paths[scene], env_config.navmesh, env_config.navmesh_dir)[1]}
-        title = (f"{scene} episode {record['episode_id']}: {record['termination']}, "
-                 f"SPL {record.get('spl', math.nan):.2f}")  # fmt: skip
-        written.append(plot_episode(navmeshes[scene], np.array(record["agent_xy"]), record.get("pedestrian_xy"),
-                                    np.array(record["goal_xy"]), folder / f"episode_{record['index']:04d}.png",
-                                    title=title))  # fmt: skip
+            navmeshes = {
+                **navmeshes,
+                scene: ensure_navmesh(paths[scene], env_config.navmesh, env_config.navmesh_dir)[1],
+            }
+        title = (
+            f"{scene} episode {record['episode_id']}: {record['termination']}, SPL {record.get('spl', math.nan):.2f}"
+        )
+        written.append(
+            plot_episode(
+                navmeshes[scene],
+                np.array(record["agent_xy"]),
+                record.get("pedestrian_xy"),
+                np.array(record["goal_xy"]),
+                folder / f"episode_{record['index']:04d}.png",
+                title=title,
+            )
+        )
     return written
 
 
@@ -171,8 +192,13 @@ def _episodes_folder(request: EvalRequest) -> Path:
 def _spec(request: EvalRequest, checkpoint: str | None) -> PolicySpec:
     if request.kind != "checkpoint":
         return PolicySpec(request.kind, depth_size=request.depth_size)
-    return PolicySpec("checkpoint", checkpoint=str(checkpoint), model=dataclasses.asdict(request.run.train.model),
-                      augment=request.run.augment, depth_size=request.run.depth_size)  # fmt: skip
+    return PolicySpec(
+        "checkpoint",
+        checkpoint=str(checkpoint),
+        model=dataclasses.asdict(request.run.train.model),
+        augment=request.run.augment,
+        depth_size=request.run.depth_size,
+    )
 
 
 def _details(request: EvalRequest, checkpoint: str | None, scenes) -> dict:
@@ -180,8 +206,12 @@ def _details(request: EvalRequest, checkpoint: str | None, scenes) -> dict:
     if checkpoint is not None:
         iteration = int(CHECKPOINT_NAME.fullmatch(Path(checkpoint).stem).group(1))
         train = request.run.train
-        details.update(run=request.run_dir, iteration=iteration, augment=request.run.augment,
-                       env_steps=iteration * train.ppo.num_steps_per_env * train.num_envs * _world_size(request))
+        details.update(
+            run=request.run_dir,
+            iteration=iteration,
+            augment=request.run.augment,
+            env_steps=iteration * train.ppo.num_steps_per_env * train.num_envs * _world_size(request),
+        )
     return details
 
 
@@ -194,8 +224,9 @@ def _world_size(request: EvalRequest) -> int:
 
 def _prepare(request: EvalRequest):
     scenes = prepare_scenes(resolve_scenes(request.scenes, request.split, request.data_dir), progress=not request.quiet)
-    episodes = request.episodes_file or evaluation_episodes(scenes, request.episodes, request.seed,
-                                                            _episodes_folder(request))  # fmt: skip
+    episodes = request.episodes_file or evaluation_episodes(
+        scenes, request.episodes, request.seed, _episodes_folder(request)
+    )
     env_config = nav_env_config(scenes, request.task, request.depth_size, request.seed, request.pedestrians, episodes)
     return scenes, env_config
 
@@ -208,9 +239,16 @@ def run_evaluation(request: EvalRequest) -> dict:
         print(request.note)
     if request.checkpoint and not request.quiet:
         print(f"evaluating {request.checkpoint} on {scenes.label}/{request.split} ({request.task})")
-    return evaluate(_spec(request, request.checkpoint), env_config, request.out_dir, seed=request.seed,
-                    workers=request.workers, plots=request.plots, label=label,
-                    details=_details(request, request.checkpoint, scenes))  # fmt: skip
+    return evaluate(
+        _spec(request, request.checkpoint),
+        env_config,
+        request.out_dir,
+        seed=request.seed,
+        workers=request.workers,
+        plots=request.plots,
+        label=label,
+        details=_details(request, request.checkpoint, scenes),
+    )
 
 
 def run_selection(request: EvalRequest) -> dict:
@@ -224,21 +262,35 @@ def run_selection(request: EvalRequest) -> dict:
     checkpoints = sorted((run_dir / "checkpoints").glob("model_*.pt"))
     pool = evaluation_pool(request.workers)
     try:
-        results = {checkpoint.stem: _evaluate_checkpoint(request, env_config, scenes, checkpoint, sha, pool)
-                   for checkpoint in _bar(checkpoints, request)}  # fmt: skip
+        results = {
+            checkpoint.stem: _evaluate_checkpoint(request, env_config, scenes, checkpoint, sha, pool)
+            for checkpoint in _bar(checkpoints, request)
+        }
     finally:
         if pool is not None:
             pool.shutdown()
     best = select_checkpoint(results)
     metric = lambda name, key: results[name]["metrics"].get(key, {}).get("mean", 0.0)  # noqa: E731
     selected = {
-        "checkpoint": f"checkpoints/{best}.pt", "split": request.split, "scenes": scenes.label,
-        "task": request.task, "episodes": results[best]["episodes"], "episodes_sha256": sha,
-        "success": metric(best, "success"), "spl": metric(best, "spl"),
-        "candidates": [{"checkpoint": name, "iteration": results[name].get("iteration"),
-                        "env_steps": results[name].get("env_steps"), "success": metric(name, "success"),
-                        "spl": metric(name, "spl")} for name in sorted(results)],
-    }  # fmt: skip
+        "checkpoint": f"checkpoints/{best}.pt",
+        "split": request.split,
+        "scenes": scenes.label,
+        "task": request.task,
+        "episodes": results[best]["episodes"],
+        "episodes_sha256": sha,
+        "success": metric(best, "success"),
+        "spl": metric(best, "spl"),
+        "candidates": [
+            {
+                "checkpoint": name,
+                "iteration": results[name].get("iteration"),
+                "env_steps": results[name].get("env_steps"),
+                "success": metric(name, "success"),
+                "spl": metric(name, "spl"),
+            }
+            for name in sorted(results)
+        ],
+    }
     (run_dir / "selected.json").write_text(json.dumps(selected, indent=2) + "\n")
     return selected
 
@@ -257,5 +309,14 @@ def _evaluate_checkpoint(request: EvalRequest, env_config, scenes, checkpoint: P
         same = tuple(old.get(k) for k in ("episodes_sha256", "task", "pedestrians", "seed", "checkpoint"))
         if same == (sha, request.task, pedestrians_of(env_config), request.seed, str(checkpoint)):
             return old
-    return evaluate(_spec(request, checkpoint), env_config, out, seed=request.seed, workers=request.workers,
-                    plots=0, label=checkpoint.stem, details=_details(request, str(checkpoint), scenes), pool=pool)
+    return evaluate(
+        _spec(request, checkpoint),
+        env_config,
+        out,
+        seed=request.seed,
+        workers=request.workers,
+        plots=0,
+        label=checkpoint.stem,
+        details=_details(request, str(checkpoint), scenes),
+        pool=pool,
+    )

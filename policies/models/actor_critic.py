@@ -40,20 +40,20 @@ with ``seed`` (one per device). Evaluation (``model.eval()``) puts the augment i
 
 Export: :mod:`policies.models.export`.
 """
+
 from __future__ import annotations
 
 import contextlib
 from typing import Iterator, Protocol, Sequence
 
 import torch
+from rsl_rl.modules import RNN, HiddenState
+from rsl_rl.modules.distribution import GaussianDistribution
 from tensordict import TensorDict
 from torch import nn
 
 from policies.config import PRECISIONS
 from policies.models.encoders import ModelError, build_encoder
-from rsl_rl.modules import RNN, HiddenState
-from rsl_rl.modules.distribution import GaussianDistribution
-
 
 
 class ImageAugment(Protocol):
@@ -126,8 +126,7 @@ class DepthLSTMModel(nn.Module):
         if len(image_groups) != 1 or len(image_groups) + len(self.state_groups) != len(groups):
             shapes = {g: tuple(obs[g].shape) for g in groups}
             raise ModelError(
-                f"expected exactly one image group [B, C, H, W] and flat groups [B, D] in set {obs_set!r}, "
-                f"got {shapes}"
+                f"expected exactly one image group [B, C, H, W] and flat groups [B, D] in set {obs_set!r}, got {shapes}"
             )
         self.image_group = image_groups[0]
         self.depth_shape = tuple(int(n) for n in obs[self.image_group].shape[1:])
@@ -190,8 +189,9 @@ class DepthLSTMModel(nn.Module):
     def _draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
         """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""
         weight = self.actor_head.weight
-        return torch.randn(tuple(shape), generator=self._generator_on(weight.device), device=weight.device,
-                           dtype=weight.dtype)
+        return torch.randn(
+            tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype
+        )
 
     def take_value(self, obs: TensorDict, masks: torch.Tensor | None) -> torch.Tensor | None:
         """The value of the last forward pass if it was on this ``obs`` object (and masks), else None.
@@ -225,7 +225,8 @@ class DepthLSTMModel(nn.Module):
         known = self._bf16_on.get(device.type)
         if known is None:
             known = self._bf16_on[device.type] = self.precision == "bf16" or (
-                self.precision == "auto" and native_bf16(device))
+                self.precision == "auto" and native_bf16(device)
+            )
         return known
 
     def _step_input(self, obs: TensorDict) -> torch.Tensor:

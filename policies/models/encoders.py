@@ -17,6 +17,7 @@ follows habitat-baselines' ``ResNetEncoder``:
 
 torchvision is not used (not available on the project's machines).
 """
+
 from __future__ import annotations
 
 import torch
@@ -138,11 +139,14 @@ class NatureCNN(nn.Module):
         if min(height, width_px) < 36:
             raise ModelError(f"nature_cnn encoder: frames must be at least 36x36 pixels, got {height}x{width_px}")
         self.layers = nn.Sequential(
-            nn.Conv2d(channels, width, 8, stride=4), nn.ReLU(inplace=True),
-            nn.Conv2d(width, 2 * width, 4, stride=2), nn.ReLU(inplace=True),
-            nn.Conv2d(2 * width, 2 * width, 3, stride=1), nn.ReLU(inplace=True),
+            nn.Conv2d(channels, width, 8, stride=4),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(width, 2 * width, 4, stride=2),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(2 * width, 2 * width, 3, stride=1),
+            nn.ReLU(inplace=True),
             nn.Flatten(),
-        )  # fmt: skip
+        )
         with torch.no_grad():
             self.output_dim = int(self.layers(torch.zeros(1, channels, height, width_px)).shape[1])
 

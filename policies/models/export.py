@@ -3,6 +3,7 @@
 rsl-rl's own RNN export would drop the encoder; this module keeps the whole network (image augment's
 evaluation transform, encoder, LSTM, actor head) and returns the Gaussian mean.
 """
+
 from __future__ import annotations
 
 import copy

@@ -13,6 +13,7 @@
 Settings are :mod:`policies.config`'s dataclasses. Names are imported on first use (importing
 ``policies.train.checkpoints`` or ``policies.train.callbacks`` does not import torch or rsl-rl).
 """
+
 _LAZY = {
     "PROGRESS_COLUMNS": "policies.train.callbacks",
     "PedestrianCurriculum": "policies.train.callbacks",

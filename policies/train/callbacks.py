@@ -7,6 +7,7 @@
 - :class:`TimeLimit` - an optional wall-clock budget (raises :class:`TimeLimitReached` right after a
   checkpoint, with a bar of its own).
 """
+
 from __future__ import annotations
 
 import csv
@@ -24,10 +25,22 @@ if TYPE_CHECKING:
 __all__ = ["PROGRESS_COLUMNS", "PedestrianCurriculum", "ProgressBar", "ProgressLog", "TimeLimit", "TimeLimitReached"]
 
 PROGRESS_COLUMNS = (
-    "iteration", "env_steps", "wall_seconds", "steps_per_second", "collect_seconds", "update_seconds",
-    "mean_return", "success", "spl", "collisions", "episode_steps", "pedestrians",
-    "loss_value", "loss_surrogate", "loss_entropy",
-)  # fmt: skip
+    "iteration",
+    "env_steps",
+    "wall_seconds",
+    "steps_per_second",
+    "collect_seconds",
+    "update_seconds",
+    "mean_return",
+    "success",
+    "spl",
+    "collisions",
+    "episode_steps",
+    "pedestrians",
+    "loss_value",
+    "loss_surrogate",
+    "loss_entropy",
+)
 """Columns of ``progress.csv``: update count, environment steps (all processes), seconds since the
 run (or its last resume) started, steps/s of the update, rollout and update seconds, mean return and
 mean ``success`` / ``spl`` / ``collisions`` / ``steps`` of the episodes that ended in the rollout
@@ -124,18 +137,25 @@ class ProgressLog:
 
     def on_iteration(self, stats: IterationStats) -> None:
         episode = stats.episode
-        self.writer.writerow({
-            "iteration": stats.iteration, "env_steps": stats.env_steps,
-            "wall_seconds": f"{self.offset + time.perf_counter() - self.start:.2f}",
-            "steps_per_second": f"{stats.steps_per_second:.1f}", "collect_seconds": f"{stats.collect_seconds:.3f}",
-            "update_seconds": f"{stats.update_seconds:.3f}",
-            "mean_return": "" if stats.mean_return is None else f"{stats.mean_return:.4f}",
-            "success": _cell(episode.get("success")), "spl": _cell(episode.get("spl")),
-            "collisions": _cell(episode.get("collisions")), "episode_steps": _cell(episode.get("steps")),
-            "pedestrians": self.pedestrians(),
-            "loss_value": _cell(stats.losses.get("value")), "loss_surrogate": _cell(stats.losses.get("surrogate")),
-            "loss_entropy": _cell(stats.losses.get("entropy")),
-        })  # fmt: skip
+        self.writer.writerow(
+            {
+                "iteration": stats.iteration,
+                "env_steps": stats.env_steps,
+                "wall_seconds": f"{self.offset + time.perf_counter() - self.start:.2f}",
+                "steps_per_second": f"{stats.steps_per_second:.1f}",
+                "collect_seconds": f"{stats.collect_seconds:.3f}",
+                "update_seconds": f"{stats.update_seconds:.3f}",
+                "mean_return": "" if stats.mean_return is None else f"{stats.mean_return:.4f}",
+                "success": _cell(episode.get("success")),
+                "spl": _cell(episode.get("spl")),
+                "collisions": _cell(episode.get("collisions")),
+                "episode_steps": _cell(episode.get("steps")),
+                "pedestrians": self.pedestrians(),
+                "loss_value": _cell(stats.losses.get("value")),
+                "loss_surrogate": _cell(stats.losses.get("surrogate")),
+                "loss_entropy": _cell(stats.losses.get("entropy")),
+            }
+        )
         self.handle.flush()
 
     def close(self) -> None:
@@ -159,8 +179,13 @@ class TimeLimit:
         self.start = time.monotonic()
         self.seconds = 60.0 * float(minutes)
         self.every = int(checkpoint_every)
-        self.bar = tqdm(total=round(self.seconds), desc="training", dynamic_ncols=True, disable=disable,
-                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s{postfix}")
+        self.bar = tqdm(
+            total=round(self.seconds),
+            desc="training",
+            dynamic_ncols=True,
+            disable=disable,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {n}/{total} s{postfix}",
+        )
 
     def on_iteration(self, stats: IterationStats) -> None:
         elapsed = time.monotonic() - self.start

@@ -3,6 +3,7 @@
 ``OUT/checkpoints/model_XXXX.pt``, XXXX = completed PPO updates, written atomically by
 :meth:`policies.train.loop.NavRunner.save`.
 """
+
 from __future__ import annotations
 
 import re
@@ -23,8 +24,11 @@ def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
 
 def latest_checkpoint(out_dir: str | Path) -> Path | None:
     """The checkpoint with the most updates in ``OUT/checkpoints``, or None."""
-    found = [(int(m.group(1)), p) for p in (Path(out_dir) / "checkpoints").glob("model_*.pt")
-             if (m := CHECKPOINT_NAME.fullmatch(p.stem)) and p.suffix == ".pt"]  # fmt: skip
+    found = [
+        (int(m.group(1)), p)
+        for p in (Path(out_dir) / "checkpoints").glob("model_*.pt")
+        if (m := CHECKPOINT_NAME.fullmatch(p.stem)) and p.suffix == ".pt"
+    ]
     return max(found)[1] if found else None
 
 
@@ -38,6 +42,8 @@ def resume_checkpoint(out_dir: str | Path, resume: bool) -> Path | None:
     """
     latest = latest_checkpoint(out_dir)
     if latest is not None and not resume:
-        raise ConfigError(f"{out_dir} already holds checkpoints (newest {latest.name}); "
-                          "add --resume to continue it or pick another --out")  # fmt: skip
+        raise ConfigError(
+            f"{out_dir} already holds checkpoints (newest {latest.name}); "
+            "add --resume to continue it or pick another --out"
+        )
     return latest

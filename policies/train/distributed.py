@@ -1,4 +1,5 @@
 """The process's place under torchrun: read once from the environment, handed to whoever needs it."""
+
 from __future__ import annotations
 
 import os

@@ -6,6 +6,7 @@ checkpoint writes and torch.distributed on CPU (gloo) as well as CUDA (NCCL). :f
 makes one; :class:`PhaseThreads` gives the learner its torch threads per phase. Which checkpoints
 exist, resuming and the process rank are decided by :mod:`policies.train.runner` alone.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -17,14 +18,14 @@ from pathlib import Path
 from typing import Mapping, Protocol
 
 import torch
+from rsl_rl.env import VecEnv
+from rsl_rl.runners import OnPolicyRunner
 
-from policies.config import OBS_GROUPS, TrainConfig
+from policies.config import TrainConfig
 from policies.errors import ConfigError
 from policies.models import ImageAugment, export_policy
 from policies.train.distributed import Distributed
 from policies.train.ppo import check_finite, check_observations
-from rsl_rl.env import VecEnv
-from rsl_rl.runners import OnPolicyRunner
 
 __all__ = ["IterationCallback", "IterationStats", "NavRunner", "PhaseThreads", "build_runner"]
 
@@ -110,17 +111,29 @@ class NavRunner(OnPolicyRunner):
         interval = self.cfg.get("log_interval", 1)
         loud = interval > 0 and self.current_learning_iteration % interval == 0
         with contextlib.nullcontext() if loud else contextlib.redirect_stdout(io.StringIO()):
-            self.logger.log(it=self.current_learning_iteration - 1, start_it=self._start_iteration,
-                            total_it=self._total_iterations, collect_time=collected - start,
-                            learn_time=updated - collected, loss_dict=losses, learning_rate=self.alg.learning_rate,
-                            action_std=self.alg.get_policy().output_std, rnd_weight=None)  # fmt: skip
+            self.logger.log(
+                it=self.current_learning_iteration - 1,
+                start_it=self._start_iteration,
+                total_it=self._total_iterations,
+                collect_time=collected - start,
+                learn_time=updated - collected,
+                loss_dict=losses,
+                learning_rate=self.alg.learning_rate,
+                action_std=self.alg.get_policy().output_std,
+                rnd_weight=None,
+            )
         steps = self.cfg["num_steps_per_env"] * self.env.num_envs * self.gpu_world_size
         return IterationStats(
-            iteration=self.current_learning_iteration, total_iterations=self._total_iterations,
-            env_steps=self.current_learning_iteration * steps, steps_per_second=steps / (updated - start),
-            collect_seconds=collected - start, update_seconds=updated - collected, losses=losses,
-            mean_return=episodes.mean_return(), episode=episodes.means(),
-        )  # fmt: skip
+            iteration=self.current_learning_iteration,
+            total_iterations=self._total_iterations,
+            env_steps=self.current_learning_iteration * steps,
+            steps_per_second=steps / (updated - start),
+            collect_seconds=collected - start,
+            update_seconds=updated - collected,
+            losses=losses,
+            mean_return=episodes.mean_return(),
+            episode=episodes.means(),
+        )
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:
         """rsl-rl's entry point, as :meth:`run_iteration` repeated (no checkpoints: see :func:`train`)."""
@@ -145,8 +158,9 @@ class NavRunner(OnPolicyRunner):
         os.replace(temporary, path)
         self.logger.save_model(str(path), self.current_learning_iteration)
 
-    def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
-             map_location: str | None = None) -> dict:  # fmt: skip
+    def load(
+        self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
+    ) -> dict:
         """Load a checkpoint (``map_location`` defaults to this runner's device)."""
         try:
             return super().load(path, load_cfg, strict, map_location or self.device)
@@ -171,12 +185,17 @@ class NavRunner(OnPolicyRunner):
         if not self.is_distributed:
             self.cfg["multi_gpu"] = None
             return
-        self.cfg["multi_gpu"] = {"global_rank": self.gpu_global_rank, "local_rank": self.gpu_local_rank,
-                                 "world_size": self.gpu_world_size}  # fmt: skip
+        self.cfg["multi_gpu"] = {
+            "global_rank": self.gpu_global_rank,
+            "local_rank": self.gpu_local_rank,
+            "world_size": self.gpu_world_size,
+        }
         cuda = torch.device(self.device).type == "cuda"
         if cuda and torch.device(self.device) != torch.device(f"cuda:{self.gpu_local_rank}"):
-            raise ConfigError(f"device {self.device!r}: process of local rank {self.gpu_local_rank} must use "
-                              f"'cuda:{self.gpu_local_rank}' (or 'cuda')")  # fmt: skip
+            raise ConfigError(
+                f"device {self.device!r}: process of local rank {self.gpu_local_rank} must use "
+                f"'cuda:{self.gpu_local_rank}' (or 'cuda')"
+            )
         if not torch.distributed.is_initialized():
             torch.distributed.init_process_group(
                 backend="nccl" if cuda else "gloo", rank=self.gpu_global_rank, world_size=self.gpu_world_size

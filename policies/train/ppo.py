@@ -7,18 +7,19 @@ optimizer refuses steps on non-finite gradients. :func:`check_finite` / :func:`c
 check observations, rewards and actions at every rollout step (:class:`TrainingError` naming the
 group, the environments and the likely cause).
 """
+
 from __future__ import annotations
 
 import warnings
 
 import torch
-from tensordict import TensorDict
-
-from policies.errors import ConfigError
 from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
 from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
+from tensordict import TensorDict
+
+from policies.errors import ConfigError
 
 __all__ = ["CAUSES", "SharedEncoderPPO", "TrainingError", "check_finite", "check_observations"]
 
@@ -84,8 +85,10 @@ class SharedEncoderPPO(PPO):
         critic_class = resolve_callable(cfg["critic"]["class_name"])
         cfg["obs_groups"] = resolve_obs_groups(obs, cfg["obs_groups"], ["actor", "critic"])
         if cfg["obs_groups"]["actor"] != cfg["obs_groups"]["critic"]:
-            raise ConfigError(f"obs_groups: actor and critic share one network, so they must read the same "
-                              f"groups, got {cfg['obs_groups']}")  # fmt: skip
+            raise ConfigError(
+                f"obs_groups: actor and critic share one network, so they must read the same "
+                f"groups, got {cfg['obs_groups']}"
+            )
         actor = actor_class(obs, cfg["obs_groups"], "actor", env.num_actions, **actor_cfg).to(device)
         critic = critic_class(actor)
         storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)

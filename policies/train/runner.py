@@ -15,6 +15,7 @@ Run folder: ``config.yaml`` (:meth:`policies.config.RunConfig.write_yaml`), ``pr
 continues from the newest checkpoint; a killed run loses at most ``checkpoint_every`` updates.
 The process's torchrun place (:class:`policies.train.distributed.Distributed`) is read once, here.
 """
+
 from __future__ import annotations
 
 import platform
@@ -22,17 +23,17 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 import torch
+from rsl_rl.env import VecEnv
 
 from policies.config import RunConfig, TrainConfig
 from policies.envs.scenes import SceneSet, nav_env_config, prepare_scenes, resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from policies.models import ImageAugment
-from policies.train.checkpoints import checkpoint_path, latest_checkpoint, resume_checkpoint
 from policies.train.callbacks import PedestrianCurriculum, ProgressBar, ProgressLog, TimeLimit, TimeLimitReached
+from policies.train.checkpoints import checkpoint_path, latest_checkpoint, resume_checkpoint
 from policies.train.distributed import Distributed
 from policies.train.loop import IterationCallback, NavRunner, PhaseThreads, build_runner
-from rsl_rl.env import VecEnv
 from scenekit.seeding import derive_seed, environment_seed
 
 __all__ = ["build_training_env", "checkpoint_path", "latest_checkpoint", "resume_checkpoint", "run_training", "train"]
@@ -88,8 +89,9 @@ def train(
     return runner
 
 
-def build_training_env(config: RunConfig, scenes: SceneSet, pedestrians: int, progress: bool = True,
-                       dist: Distributed = Distributed()):  # fmt: skip
+def build_training_env(
+    config: RunConfig, scenes: SceneSet, pedestrians: int, progress: bool = True, dist: Distributed = Distributed()
+):
     """The training VecNavEnv: ``train.num_envs`` NavEnvs over ``workers`` processes (this process's share).
 
     Episode ``e`` of env ``i`` is reset with ``scenekit.seeding.training_episode_seed(seed, i, e)``,
@@ -103,8 +105,14 @@ def build_training_env(config: RunConfig, scenes: SceneSet, pedestrians: int, pr
     env_config = nav_env_config(scenes, config.task, config.depth_size, seed, pedestrians=pedestrians)
     num_envs = config.train.num_envs
     factory = ShardedEnvFactory(env_config, dist.rank * num_envs, dist.world_size * num_envs)
-    return VecNavEnv(factory, num_envs, num_workers=config.workers, seed=seed, device=config.train.device,
-                     max_episode_length=env_config.task_settings.max_steps)  # fmt: skip
+    return VecNavEnv(
+        factory,
+        num_envs,
+        num_workers=config.workers,
+        seed=seed,
+        device=config.train.device,
+        max_episode_length=env_config.task_settings.max_steps,
+    )
 
 
 def run_training(
@@ -150,12 +158,18 @@ def run_training(
         env = make_env(config, scenes, pedestrians)
     try:
         resolved = {
-            "scenes": scenes.describe(), "world_size": dist.world_size, "steps_per_update": steps_per_update,
-            "seeds": {"run": config.train.seed,
-                      "environments": [environment_seed(config.train.seed, r) for r in range(dist.world_size)]},
+            "scenes": scenes.describe(),
+            "world_size": dist.world_size,
+            "steps_per_update": steps_per_update,
+            "seeds": {
+                "run": config.train.seed,
+                "environments": [environment_seed(config.train.seed, r) for r in range(dist.world_size)],
+            },
             "pedestrians": {"task_minimum": minimum, "augment": repr(stack.dynamic), "at_start": pedestrians},
-            "image_augment": repr(stack.image), "python": platform.python_version(), "command": command,
-        }  # fmt: skip
+            "image_augment": repr(stack.image),
+            "python": platform.python_version(),
+            "command": command,
+        }
         curriculum = PedestrianCurriculum(env, stack.dynamic, minimum, start_iteration * steps_per_update)
         callbacks = []
         if dist.rank == 0:
@@ -170,8 +184,16 @@ def run_training(
         torch.set_num_threads(update)
         try:
             phased = PhaseThreads(env, config.train.ppo.num_steps_per_env, collect, update)
-            return train(phased, config.train, image_augment=image_augment, callbacks=callbacks, resume=resume,
-                         run=config, resolved=resolved, dist=dist)  # fmt: skip
+            return train(
+                phased,
+                config.train,
+                image_augment=image_augment,
+                callbacks=callbacks,
+                resume=resume,
+                run=config,
+                resolved=resolved,
+                dist=dist,
+            )
         except TimeLimitReached:
             return None
         finally:

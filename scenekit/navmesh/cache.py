@@ -4,6 +4,7 @@ A scene's navmesh is stored as ``NAME.navmesh.npz`` + ``NAME.navmesh.json`` next
 the mesh, or under an output folder that mirrors the input folder's layout (so two
 ``apt.glb`` in different subfolders do not collide).
 """
+
 from __future__ import annotations
 
 import time

@@ -35,6 +35,7 @@ Distance fields (:class:`DistanceField`): the geodesic distance from every cell 
 to one goal (computed by ``scenekit.navmesh.pathfinder.PathFinder.field``), looked up
 per point by :func:`bilinear` interpolation; ``NavMesh.distance_field(goal)`` builds one.
 """
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -45,10 +46,26 @@ import scipy.sparse
 
 from scenekit.navmesh.heightfield import DIRECTIONS
 
-__all__ = ["STENCIL_RADIUS", "MAX_GRAPH_EDGES", "stencil_radius_for", "stencil_moves", "move_chain",
-           "cached_move_chain", "follow_chain", "reach", "corner_cells", "stencil_graph", "with_source_edges",
-           "line_of_sight", "surface_length", "bilinear", "predecessor_chain", "string_pull", "tighten_corners",
-           "DistanceField"]
+__all__ = [
+    "STENCIL_RADIUS",
+    "MAX_GRAPH_EDGES",
+    "stencil_radius_for",
+    "stencil_moves",
+    "move_chain",
+    "cached_move_chain",
+    "follow_chain",
+    "reach",
+    "corner_cells",
+    "stencil_graph",
+    "with_source_edges",
+    "line_of_sight",
+    "surface_length",
+    "bilinear",
+    "predecessor_chain",
+    "string_pull",
+    "tighten_corners",
+    "DistanceField",
+]
 
 #: Largest |a|, |b| of a stencil move (cells); see the module docstring for the error.
 STENCIL_RADIUS = 4
@@ -146,12 +163,23 @@ def reach(padded_links: np.ndarray, cells: np.ndarray, di: np.ndarray, dj: np.nd
     ax, ay = np.abs(di[idx]), np.abs(dj[idx])
     sx, sy = np.maximum(ay, 1), np.maximum(ax, 1)  # scales: x crossings at (2k - 1) sx, y at (2l - 1) sy
     # an axis without crossings starts beyond them all; a used-up axis lies beyond the other's crossings
-    small = len(padded_links) * 4 < 2 ** 31 and int(np.maximum(ax, ay).max(initial=0)) < 2 ** 10
+    small = len(padded_links) * 4 < 2**31 and int(np.maximum(ax, ay).max(initial=0)) < 2**10
     dtype = np.int32 if small else np.int64  # half the memory traffic for the usual sizes
     huge = np.iinfo(dtype).max // 2
-    state = np.stack([idx, out[idx], np.where(ax > 0, sx, huge), np.where(ay > 0, sy, huge),
-                      (2 * ax - 1) * sx, (2 * ay - 1) * sy, 2 * sx, 2 * sy,
-                      np.where(di[idx] > 0, 0, 2), np.where(dj[idx] > 0, 1, 3)]).astype(dtype)
+    state = np.stack(
+        [
+            idx,
+            out[idx],
+            np.where(ax > 0, sx, huge),
+            np.where(ay > 0, sy, huge),
+            (2 * ax - 1) * sx,
+            (2 * ay - 1) * sy,
+            2 * sx,
+            2 * sy,
+            np.where(di[idx] > 0, 0, 2),
+            np.where(dj[idx] > 0, 1, 3),
+        ]
+    ).astype(dtype)
     return _reach_loop(flat.astype(dtype, copy=False) if small else flat, out, state)
 
 
@@ -196,8 +224,12 @@ def corner_cells(padded_links: np.ndarray) -> np.ndarray:
 
 
 def stencil_graph(
-    padded_links: np.ndarray, cell_u: np.ndarray, cell_v: np.ndarray, cell_z: np.ndarray,
-    cell_size: float, radius: int = STENCIL_RADIUS,
+    padded_links: np.ndarray,
+    cell_u: np.ndarray,
+    cell_v: np.ndarray,
+    cell_z: np.ndarray,
+    cell_size: float,
+    radius: int = STENCIL_RADIUS,
 ) -> scipy.sparse.csr_matrix:
     """Symmetric (n + 1, n + 1) CSR graph of stencil moves; node n is a spare (goal) node.
 
@@ -213,8 +245,9 @@ def stencil_graph(
         rows += [cells[ok].astype(np.int32), target[ok].astype(np.int32)]
         cols += [target[ok].astype(np.int32), cells[ok].astype(np.int32)]
     rows, cols = np.concatenate(rows), np.concatenate(cols)
-    length = np.hypot(np.hypot(cell_u[rows] - cell_u[cols], cell_v[rows] - cell_v[cols]) * cell_size,
-                      cell_z[rows] - cell_z[cols])
+    length = np.hypot(
+        np.hypot(cell_u[rows] - cell_u[cols], cell_v[rows] - cell_v[cols]) * cell_size, cell_z[rows] - cell_z[cols]
+    )
     graph = scipy.sparse.coo_matrix((length, (rows, cols)), shape=(n + 1, n + 1))
     del rows, cols, length
     return graph.tocsr()
@@ -231,8 +264,13 @@ def with_source_edges(graph: scipy.sparse.csr_matrix, targets: np.ndarray, weigh
 
 
 def line_of_sight(
-    cell_index: np.ndarray, padded_links: np.ndarray, padded_z: np.ndarray,
-    start_uv: np.ndarray, start_cell: np.ndarray, end_uv: np.ndarray, end_cell: np.ndarray,
+    cell_index: np.ndarray,
+    padded_links: np.ndarray,
+    padded_z: np.ndarray,
+    start_uv: np.ndarray,
+    start_cell: np.ndarray,
+    end_uv: np.ndarray,
+    end_cell: np.ndarray,
 ) -> np.ndarray:
     """Whether each straight segment stays on linked navmesh cells.
 
@@ -273,8 +311,9 @@ def line_of_sight(
     while lo < len(count):
         hi = max(int(np.searchsorted(ends, ends[lo] - count[lo] + CHUNK_SAMPLES, side="right")), lo + 1)
         sl = slice(lo, hi)
-        result[sl] = _segments_clear(cell_index, padded_links, padded_z, start_uv[sl], start_cell[sl],
-                                     end_uv[sl], end_cell[sl], count[sl])
+        result[sl] = _segments_clear(
+            cell_index, padded_links, padded_z, start_uv[sl], start_cell[sl], end_uv[sl], end_cell[sl], count[sl]
+        )
         lo = hi
     return result
 
@@ -323,8 +362,11 @@ def _segments_clear(cell_index, padded_links, padded_z, start_uv, start_cell, en
         via_x = flat[step_x[k] * 4 + dir_y[k]]
         via_y = flat[step_y[k] * 4 + dir_x[k]]
         target = b[k]
-        ok[k] = np.where(tx < ty - 1e-9, via_x == target,
-                         np.where(ty < tx - 1e-9, via_y == target, (via_x == target) & (via_y == target)))
+        ok[k] = np.where(
+            tx < ty - 1e-9,
+            via_x == target,
+            np.where(ty < tx - 1e-9, via_y == target, (via_x == target) & (via_y == target)),
+        )
     ok &= b >= 0  # a run of missing cells is entered through a transition to -1
     ok[last[:-1]] = True  # a transition joining two segments belongs to neither
     clear = np.ones(len(count), dtype=bool)
@@ -359,8 +401,14 @@ def _sample_count(start_uv, end_uv):
     return np.maximum(np.ceil(np.hypot(delta[:, 0], delta[:, 1]) * SAMPLES_PER_CELL).astype(np.int64), 1) + 1
 
 
-def surface_length(cell_index: np.ndarray, padded_links: np.ndarray, padded_z: np.ndarray, uv: np.ndarray,
-                   cells: np.ndarray, cell_size: float) -> float:
+def surface_length(
+    cell_index: np.ndarray,
+    padded_links: np.ndarray,
+    padded_z: np.ndarray,
+    uv: np.ndarray,
+    cells: np.ndarray,
+    cell_size: float,
+) -> float:
     """Length along the floor of a polyline on the navmesh, meters.
 
     Each segment is sampled at most half a cell apart and the floor height at each
@@ -413,8 +461,12 @@ def predecessor_chain(predecessors: np.ndarray, cell: int, stop: int) -> np.ndar
 
 
 def string_pull(
-    cell_index: np.ndarray, padded_links: np.ndarray, padded_z: np.ndarray,
-    uv: np.ndarray, cells: np.ndarray, bends: np.ndarray | None = None,
+    cell_index: np.ndarray,
+    padded_links: np.ndarray,
+    padded_z: np.ndarray,
+    uv: np.ndarray,
+    cells: np.ndarray,
+    bends: np.ndarray | None = None,
 ) -> np.ndarray:
     """Indices of the vertices kept when string-pulling a polyline on the navmesh.
 
@@ -445,21 +497,28 @@ def string_pull(
     owner, ahead = owner[ahead < c], ahead[ahead < c]
     src, dst = candidates[owner], candidates[ahead]
     first = np.zeros((c, PULL_WINDOW), dtype=bool)
-    first[owner, ahead - owner - 1] = line_of_sight(cell_index, padded_links, padded_z, uv[src], cells[src],
-                                                    uv[dst], cells[dst])
+    first[owner, ahead - owner - 1] = line_of_sight(
+        cell_index, padded_links, padded_z, uv[src], cells[src], uv[dst], cells[dst]
+    )
     kept = [0]
     anchor = 0
     while anchor < k - 1:
         later = candidates[candidates > anchor]
         nxt = anchor + 1
         for lo in range(0, len(later), PULL_WINDOW):
-            window = later[lo:lo + PULL_WINDOW]
+            window = later[lo : lo + PULL_WINDOW]
             if lo == 0 and rank[anchor] >= 0:
-                clear = first[rank[anchor], :len(window)]
+                clear = first[rank[anchor], : len(window)]
             else:
-                clear = line_of_sight(cell_index, padded_links, padded_z,
-                                      np.repeat(uv[anchor][None], len(window), axis=0),
-                                      np.full(len(window), cells[anchor]), uv[window], cells[window])
+                clear = line_of_sight(
+                    cell_index,
+                    padded_links,
+                    padded_z,
+                    np.repeat(uv[anchor][None], len(window), axis=0),
+                    np.full(len(window), cells[anchor]),
+                    uv[window],
+                    cells[window],
+                )
             if clear.any():
                 nxt = max(nxt, int(window[clear].max()))
             if not clear[-1]:
@@ -469,8 +528,14 @@ def string_pull(
     return np.asarray(kept, dtype=np.int64)
 
 
-def tighten_corners(cell_index: np.ndarray, padded_links: np.ndarray, padded_z: np.ndarray,
-                    uv: np.ndarray, cells: np.ndarray, passes: int = 2) -> np.ndarray:
+def tighten_corners(
+    cell_index: np.ndarray,
+    padded_links: np.ndarray,
+    padded_z: np.ndarray,
+    uv: np.ndarray,
+    cells: np.ndarray,
+    passes: int = 2,
+) -> np.ndarray:
     """(k, 2) the polyline's inner vertices moved within their cells to shorten it.
 
     String pulling bends at cell centers; the shortest path bends at the navigable
@@ -495,16 +560,23 @@ def tighten_corners(cell_index: np.ndarray, padded_links: np.ndarray, padded_z: 
             prev, here, nxt = uv[inner - 1], uv[inner], uv[inner + 1]
             to_cand, from_cand = cand - prev[:, None], nxt[:, None] - cand
             gain = (np.hypot(*(here - prev).T) + np.hypot(*(nxt - here).T))[:, None] - (
-                np.hypot(to_cand[..., 0], to_cand[..., 1]) + np.hypot(from_cand[..., 0], from_cand[..., 1]))
+                np.hypot(to_cand[..., 0], to_cand[..., 1]) + np.hypot(from_cand[..., 0], from_cand[..., 1])
+            )
             vertex, corner = np.nonzero(gain > 1e-9)
             if len(vertex) == 0:
                 continue
             point, at = cand[vertex, corner], inner[vertex]
-            clear = line_of_sight(cell_index, padded_links, padded_z,
-                                  np.concatenate([uv[at - 1], point]), np.concatenate([cells[at - 1], cells[at]]),
-                                  np.concatenate([point, uv[at + 1]]), np.concatenate([cells[at], cells[at + 1]]))
+            clear = line_of_sight(
+                cell_index,
+                padded_links,
+                padded_z,
+                np.concatenate([uv[at - 1], point]),
+                np.concatenate([cells[at - 1], cells[at]]),
+                np.concatenate([point, uv[at + 1]]),
+                np.concatenate([cells[at], cells[at + 1]]),
+            )
             ok = np.zeros(gain.shape, dtype=bool)
-            ok[vertex, corner] = clear[:len(vertex)] & clear[len(vertex):]
+            ok[vertex, corner] = clear[: len(vertex)] & clear[len(vertex) :]
             m = len(inner)
             best = np.argmax(np.where(ok, gain, -np.inf), axis=1)
             move = ok[np.arange(m), best]

@@ -24,6 +24,7 @@ Stages, called in this order by ``scenekit.navmesh.mesh.build_navmesh``:
    renumbered by decreasing area (island 0 is the largest).
 All stages are vectorized numpy/scipy; none loops over cells or triangles.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -186,10 +187,27 @@ def rasterize_triangles(
     while start < len(tri):
         stop = int(np.searchsorted(ends, ends[start] - count[start] + CHUNK_PAIRS, side="right"))
         stop = max(stop, start + 1)
-        pieces.append(_rasterize_chunk(
-            np.arange(start, stop), count, width, i_lo, j_lo, j_hi, nx, edge_tests,
-            gu, gv, z_ref, z_half, z_min, z_max, walkable, underside, cell_height,
-        ))
+        pieces.append(
+            _rasterize_chunk(
+                np.arange(start, stop),
+                count,
+                width,
+                i_lo,
+                j_lo,
+                j_hi,
+                nx,
+                edge_tests,
+                gu,
+                gv,
+                z_ref,
+                z_half,
+                z_min,
+                z_max,
+                walkable,
+                underside,
+                cell_height,
+            )
+        )
         start = stop
     return _merge_spans(*(np.concatenate(parts) for parts in zip(*pieces)), max_climb)
 
@@ -208,8 +226,25 @@ def _max3(a: np.ndarray) -> np.ndarray:
     return np.maximum(np.maximum(a[:, 0], a[:, 1]), a[:, 2])
 
 
-def _rasterize_chunk(idx, count, width, i_lo, j_lo, j_hi, nx, edge_tests, gu, gv, z_ref, z_half,
-                     z_min, z_max, walkable, underside, cell_height):
+def _rasterize_chunk(
+    idx,
+    count,
+    width,
+    i_lo,
+    j_lo,
+    j_hi,
+    nx,
+    edge_tests,
+    gu,
+    gv,
+    z_ref,
+    z_half,
+    z_min,
+    z_max,
+    walkable,
+    underside,
+    cell_height,
+):
     """Fragments (triangle/column overlaps) of the triangles ``idx``: column, low and high
     voxel, high z, walkable, underside, z at the column center (-inf if not covered)."""
     idx = idx[count[idx] > 0]
@@ -249,7 +284,8 @@ def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) ->
     key = column * span_range + (low - base)
     order = np.argsort(key, kind="stable")
     key, column, low, high, high_z, flag, under, center_z = (
-        a[order] for a in (key, column, low, high, high_z, flag, under, center_z))
+        a[order] for a in (key, column, low, high, high_z, flag, under, center_z)
+    )
     reach = np.maximum.accumulate(column * span_range + (high - base))
     starts = np.ones(len(key), dtype=bool)
     starts[1:] = key[1:] > reach[:-1]
@@ -260,11 +296,13 @@ def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) ->
     near_top = flag & (high_z >= top_z[span_id] - max_climb - 1e-9)
     covered = under & (high >= top[span_id] - 1)
     walkable = (np.bincount(span_id, weights=near_top, minlength=len(first)) > 0) & (
-        np.bincount(span_id, weights=covered, minlength=len(first)) == 0)
+        np.bincount(span_id, weights=covered, minlength=len(first)) == 0
+    )
     floor_z = np.maximum.reduceat(np.where(near_top, center_z, -np.inf), first)
     floor_z = np.where(np.isfinite(floor_z), floor_z, top_z)
-    return Heightfield(column=column[first], bottom=low[first], top=top, top_z=top_z, floor_z=floor_z,
-                       walkable=walkable)
+    return Heightfield(
+        column=column[first], bottom=low[first], top=top, top_z=top_z, floor_z=floor_z, walkable=walkable
+    )
 
 
 def filter_walkable_spans(hf: Heightfield, agent_height: float, cell_height: float) -> WalkableSpans:
@@ -327,16 +365,16 @@ def link_neighbors(
             ok = count[ncol] > k
             s, t = src[ok], first[ncol[ok]] + k
             climb = np.abs(spans.z[s] - spans.z[t]) <= max_climb + 1e-9
-            room = (np.minimum(spans.ceiling_voxel[s], spans.ceiling_voxel[t])
-                    - np.maximum(spans.floor_voxel[s], spans.floor_voxel[t])) >= need
+            room = (
+                np.minimum(spans.ceiling_voxel[s], spans.ceiling_voxel[t])
+                - np.maximum(spans.floor_voxel[s], spans.floor_voxel[t])
+            ) >= need
             hit = climb & room
             links[s[hit], d] = t[hit]
     return links
 
 
-def erode_walkable(
-    column: np.ndarray, links: np.ndarray, nx: int, cell_size: float, agent_radius: float
-) -> np.ndarray:
+def erode_walkable(column: np.ndarray, links: np.ndarray, nx: int, cell_size: float, agent_radius: float) -> np.ndarray:
     """Stage 4: which spans stay after eroding by the agent radius.
 
     Boundary spans are those missing any of their 4 links (their outer edge is a
@@ -359,8 +397,12 @@ def erode_walkable(
     graph = _eight_neighbour_graph(links, cell_size)
     limit = 1.1 * agent_radius + 2 * cell_size
     _, _, source = csgraph.dijkstra(
-        graph, directed=True, indices=np.flatnonzero(boundary), min_only=True,
-        return_predecessors=True, limit=limit,
+        graph,
+        directed=True,
+        indices=np.flatnonzero(boundary),
+        min_only=True,
+        return_predecessors=True,
+        limit=limit,
     )
     reached = source >= 0
     src = np.where(reached, source, 0)

@@ -23,6 +23,7 @@ Files: ``NavMesh.save("out/apt")`` (or ``"out/apt.navmesh"``) writes
 ``out/apt.navmesh.npz`` (arrays) and ``out/apt.navmesh.json`` (version, settings,
 stats, scene name, source hash).
 """
+
 from __future__ import annotations
 
 import json
@@ -36,21 +37,38 @@ import scipy.sparse
 
 from scenekit.navmesh.geodesic import DistanceField
 from scenekit.navmesh.heightfield import (
-    column_rank, drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors,
+    column_rank,
+    drop_small_islands,
+    erode_walkable,
+    filter_walkable_spans,
+    label_islands,
+    link_neighbors,
     rasterize_triangles,
 )
 from scenekit.navmesh.pathfinder import PathFinder
 from scenekit.robot import LOCOBOT, RobotSpec
 from scenekit.settings import check_real, checked_keys
 
-__all__ = ["NavMeshSettings", "NavMeshError", "Island", "LayerGrids", "NavMesh", "build_navmesh",
-           "label_islands", "drop_small_islands"]
+__all__ = [
+    "NavMeshSettings",
+    "NavMeshError",
+    "Island",
+    "LayerGrids",
+    "NavMesh",
+    "build_navmesh",
+    "label_islands",
+    "drop_small_islands",
+]
 
 FORMAT_VERSION = 1
 #: Fields and ranges of NavMeshSettings: name -> (low, high), inclusive.
 _RANGES = {
-    "cell_size": (0.005, 1.0), "cell_height": (0.005, 1.0), "agent_radius": (0.0, 5.0),
-    "agent_height": (0.05, 5.0), "max_climb": (0.0, 5.0), "max_slope_deg": (0.0, 89.0),
+    "cell_size": (0.005, 1.0),
+    "cell_height": (0.005, 1.0),
+    "agent_radius": (0.0, 5.0),
+    "agent_height": (0.05, 5.0),
+    "max_climb": (0.0, 5.0),
+    "max_slope_deg": (0.0, 89.0),
     "min_island_area": (0.0, 1e6),
 }
 
@@ -201,21 +219,28 @@ def build_navmesh(scene, settings: NavMeshSettings = NavMeshSettings(), progress
         return time.perf_counter()
 
     t = time.perf_counter()
-    hf = rasterize_triangles(scene.vertices[scene.faces], x0, y0, nx, ny, s.cell_size, s.cell_height,
-                             s.max_slope_deg, s.max_climb)
+    hf = rasterize_triangles(
+        scene.vertices[scene.faces], x0, y0, nx, ny, s.cell_size, s.cell_height, s.max_slope_deg, s.max_climb
+    )
     t = stage("rasterize", t)
     spans = filter_walkable_spans(hf, s.agent_height, s.cell_height)
     t = stage("walkable", t)
-    _require(len(spans.column), scene, "no upward-facing surface with enough headroom and slope "
-             f"<= {s.max_slope_deg:g} deg (check the up axis and face winding)")
+    _require(
+        len(spans.column),
+        scene,
+        "no upward-facing surface with enough headroom and slope "
+        f"<= {s.max_slope_deg:g} deg (check the up axis and face winding)",
+    )
     links = link_neighbors(spans, nx, ny, s.max_climb, s.agent_height, s.cell_height)
     t = stage("link", t)
     keep = erode_walkable(spans.column, links, nx, s.cell_size, s.agent_radius)
     t = stage("erode", t)
-    _require(int(keep.sum()), scene, f"every walkable cell is within agent_radius {s.agent_radius:g} m of a wall or edge")
+    _require(
+        int(keep.sum()), scene, f"every walkable cell is within agent_radius {s.agent_radius:g} m of a wall or edge"
+    )
     labels = label_islands(links, keep)
     t = stage("islands", t)
-    labels = drop_small_islands(labels, s.cell_size ** 2, s.min_island_area)
+    labels = drop_small_islands(labels, s.cell_size**2, s.min_island_area)
     t = stage("small_islands", t)
     bar.close()
     _require(int((labels >= 0).sum()), scene, f"every island is smaller than min_island_area {s.min_island_area:g} m^2")
@@ -226,13 +251,24 @@ def build_navmesh(scene, settings: NavMeshSettings = NavMeshSettings(), progress
     new_links = remap[np.where(links[final] >= 0, links[final], -1)]
     column = spans.column[final]
     stats = {
-        "triangles": int(len(scene.faces)), "columns": int(nx * ny), "spans": int(len(hf.column)),
-        "walkable_spans": int(len(spans.column)), **timing,
+        "triangles": int(len(scene.faces)),
+        "columns": int(nx * ny),
+        "spans": int(len(hf.column)),
+        "walkable_spans": int(len(spans.column)),
+        **timing,
     }
     mesh = NavMesh(
-        origin=(x0, y0), shape=(ny, nx), cell_i=column % nx, cell_j=column // nx, cell_z=spans.z[final],
-        links=new_links, cell_island=labels[final], settings=s, scene_name=scene.name,
-        source_hash=scene.source_hash, stats=stats,
+        origin=(x0, y0),
+        shape=(ny, nx),
+        cell_i=column % nx,
+        cell_j=column // nx,
+        cell_z=spans.z[final],
+        links=new_links,
+        cell_island=labels[final],
+        settings=s,
+        scene_name=scene.name,
+        source_hash=scene.source_hash,
+        stats=stats,
     )
     mesh.stats["build_seconds"] = round(time.perf_counter() - t_start, 4)
     return mesh
@@ -269,8 +305,9 @@ class NavMesh:
         ``links`` : (n, 4) int64 linked cell per ``heightfield.DIRECTIONS``, -1 none.
     """
 
-    def __init__(self, origin, shape, cell_i, cell_j, cell_z, links, cell_island, settings,
-                 scene_name, source_hash, stats):
+    def __init__(
+        self, origin, shape, cell_i, cell_j, cell_z, links, cell_island, settings, scene_name, source_hash, stats
+    ):
         self.settings = settings
         self.scene_name = scene_name
         self.source_hash = source_hash
@@ -288,12 +325,20 @@ class NavMesh:
         layers = int(self.cell_layer.max()) + 1
         self.cell_index = np.full((layers, ny, nx), -1, dtype=np.int32)
         self.cell_index[self.cell_layer, self.cell_j, self.cell_i] = np.arange(len(column))
-        self._finder = PathFinder(self.cell_index, self.links, self.cell_i + 0.5, self.cell_j + 0.5,
-                                              self.cell_z, self.cell_size, self.cell_island)
+        self._finder = PathFinder(
+            self.cell_index,
+            self.links,
+            self.cell_i + 0.5,
+            self.cell_j + 0.5,
+            self.cell_z,
+            self.cell_size,
+            self.cell_island,
+        )
         self.islands = self._island_table()
         self.stats = dict(stats)
-        self.stats.update(cells=int(len(column)), islands=len(self.islands), layers=layers,
-                          area=round(self.navigable_area, 4))
+        self.stats.update(
+            cells=int(len(column)), islands=len(self.islands), layers=layers, area=round(self.navigable_area, 4)
+        )
         self._kdtree = None
         self._island_cells = None
 
@@ -301,7 +346,7 @@ class NavMesh:
     @property
     def navigable_area(self) -> float:
         """Total horizontal navigable area, m^2."""
-        return float(len(self.cell_z) * self.cell_size ** 2)
+        return float(len(self.cell_z) * self.cell_size**2)
 
     def world_to_cell(self, points) -> np.ndarray:
         """(n, 2) int64 column (i, j) of each point's (x, y); (2,) for one point; may lie outside the grid."""
@@ -320,7 +365,9 @@ class NavMesh:
         inside = (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
         layer = np.asarray(layer, dtype=np.int64)
         inside &= (layer >= 0) & (layer < self.cell_index.shape[0])
-        cell = self.cell_index[np.where(inside, layer, 0), np.where(inside, ij[..., 1], 0), np.where(inside, ij[..., 0], 0)]
+        cell = self.cell_index[
+            np.where(inside, layer, 0), np.where(inside, ij[..., 1], 0), np.where(inside, ij[..., 0], 0)
+        ]
         z = self._finder.padded_z[np.where(inside, cell, -1)]
         return np.concatenate([xy, z[..., None]], axis=-1)
 
@@ -401,8 +448,9 @@ class NavMesh:
             dist, near = self._kdtree.query(p[missing], distance_upper_bound=radius)
             if np.isinf(dist).any():
                 bad = p[missing][np.isinf(dist)][0]
-                raise NavMeshError(f"snap: no navigable point within {radius:g} m of {bad.tolist()} "
-                                   f"in navmesh of {self.scene_name!r}")
+                raise NavMeshError(
+                    f"snap: no navigable point within {radius:g} m of {bad.tolist()} in navmesh of {self.scene_name!r}"
+                )
             cell[missing] = near
         lo = self.origin + np.stack([self.cell_i[cell], self.cell_j[cell]], axis=1) * self.cell_size
         xy = np.clip(p[:, :2], lo + 1e-9 * self.cell_size, lo + (1 - 1e-9) * self.cell_size)
@@ -439,7 +487,9 @@ class NavMesh:
         ca, cb = int(self.locate(a)), int(self.locate(b))
         if ca < 0 or cb < 0 or self.cell_island[ca] != self.cell_island[cb]:
             return float("inf")
-        return self._finder.length((a[:2] - self.origin) / self.cell_size, ca, (b[:2] - self.origin) / self.cell_size, cb)
+        return self._finder.length(
+            (a[:2] - self.origin) / self.cell_size, ca, (b[:2] - self.origin) / self.cell_size, cb
+        )
 
     def shortest_path(self, a, b) -> np.ndarray:
         """(k, 3) float64 string-pulled path from ``a`` to ``b`` (both projected onto the floor).
@@ -457,11 +507,14 @@ class NavMesh:
         ca, cb = int(self.locate(a)), int(self.locate(b))
         for name, point, cell in (("start", a, ca), ("goal", b, cb)):
             if cell < 0:
-                raise NavMeshError(f"shortest_path: {name} {point.tolist()} is not navigable in "
-                                   f"{self.scene_name!r} (snap it first)")
+                raise NavMeshError(
+                    f"shortest_path: {name} {point.tolist()} is not navigable in {self.scene_name!r} (snap it first)"
+                )
         if self.cell_island[ca] != self.cell_island[cb]:
-            raise NavMeshError(f"shortest_path: no path from {a.tolist()} (island {self.cell_island[ca]}) "
-                               f"to {b.tolist()} (island {self.cell_island[cb]}): different islands")
+            raise NavMeshError(
+                f"shortest_path: no path from {a.tolist()} (island {self.cell_island[ca]}) "
+                f"to {b.tolist()} (island {self.cell_island[cb]}): different islands"
+            )
         return self._path(a, ca, b, cb)
 
     def distance_field(self, goal) -> DistanceField:
@@ -480,9 +533,16 @@ class NavMesh:
         if cell < 0:
             raise NavMeshError(f"distance_field: goal {goal.tolist()} is not navigable in {self.scene_name!r}")
         values = self._finder.field((goal[:2] - self.origin) / self.cell_size, cell)
-        return DistanceField(np.array([goal[0], goal[1], self.cell_z[cell]]), values, self.cell_index,
-                                         self._finder.padded_links, self._finder.padded_z, self.origin,
-                                         self.cell_size, self.settings.z_tolerance)
+        return DistanceField(
+            np.array([goal[0], goal[1], self.cell_z[cell]]),
+            values,
+            self.cell_index,
+            self._finder.padded_links,
+            self._finder.padded_z,
+            self.origin,
+            self.cell_size,
+            self.settings.z_tolerance,
+        )
 
     # ----------------------------------------------------------------- files
     def save(self, path) -> tuple[Path, Path]:
@@ -492,12 +552,23 @@ class NavMesh:
         """
         npz, meta = _file_pair(path)
         npz.parent.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(npz, cell_i=self.cell_i.astype(np.int32), cell_j=self.cell_j.astype(np.int32),
-                            cell_z=self.cell_z, links=self.links.astype(np.int32),
-                            cell_island=self.cell_island.astype(np.int32))
-        info = {"version": FORMAT_VERSION, "scene_name": self.scene_name, "source_hash": self.source_hash,
-                "origin": self.origin.tolist(), "shape": list(self.shape),
-                "settings": self.settings.to_dict(), "stats": self.stats}
+        np.savez_compressed(
+            npz,
+            cell_i=self.cell_i.astype(np.int32),
+            cell_j=self.cell_j.astype(np.int32),
+            cell_z=self.cell_z,
+            links=self.links.astype(np.int32),
+            cell_island=self.cell_island.astype(np.int32),
+        )
+        info = {
+            "version": FORMAT_VERSION,
+            "scene_name": self.scene_name,
+            "source_hash": self.source_hash,
+            "origin": self.origin.tolist(),
+            "shape": list(self.shape),
+            "settings": self.settings.to_dict(),
+            "stats": self.stats,
+        }
         meta.write_text(json.dumps(info, indent=2))
         return npz, meta
 
@@ -533,13 +604,22 @@ class NavMesh:
             if not isinstance(expected, str):
                 raise NavMeshError(f"{meta}: scene must be a Scene or a source hash string, got {type(scene).__name__}")
             if expected != info.get("source_hash"):
-                raise NavMeshError(f"{meta} is stale: built from {info.get('source_hash')} but source is "
-                                   f"{expected}; rebuild it with build_navmesh")
+                raise NavMeshError(
+                    f"{meta} is stale: built from {info.get('source_hash')} but source is "
+                    f"{expected}; rebuild it with build_navmesh"
+                )
         try:
             with np.load(npz) as data:
                 arrays = {k: data[k] for k in ("cell_i", "cell_j", "cell_z", "links", "cell_island")}
-            mesh = cls(origin=info["origin"], shape=info["shape"], settings=NavMeshSettings.from_dict(info["settings"]),
-                       scene_name=info["scene_name"], source_hash=info["source_hash"], stats=info["stats"], **arrays)
+            mesh = cls(
+                origin=info["origin"],
+                shape=info["shape"],
+                settings=NavMeshSettings.from_dict(info["settings"]),
+                scene_name=info["scene_name"],
+                source_hash=info["source_hash"],
+                stats=info["stats"],
+                **arrays,
+            )
         except Exception as exc:  # zip, pickle, shape and key errors of a damaged file
             raise NavMeshError(f"{npz}: corrupt navmesh arrays ({type(exc).__name__}: {exc})") from None
         return mesh
@@ -567,11 +647,12 @@ class NavMesh:
             bounds = np.searchsorted(self.cell_island[order], np.arange(len(self.islands) + 1))
             self._island_cells = (order, bounds)
         order, bounds = self._island_cells
-        return order[bounds[island]:bounds[island + 1]]
+        return order[bounds[island] : bounds[island + 1]]
 
     def _path(self, a: np.ndarray, ca: int, b: np.ndarray, cb: int) -> np.ndarray:
-        uv, cells = self._finder.path((a[:2] - self.origin) / self.cell_size, ca,
-                                      (b[:2] - self.origin) / self.cell_size, cb)
+        uv, cells = self._finder.path(
+            (a[:2] - self.origin) / self.cell_size, ca, (b[:2] - self.origin) / self.cell_size, cb
+        )
         return np.concatenate([self.origin + uv * self.cell_size, self.cell_z[cells][:, None]], axis=1)
 
     def _island_table(self) -> list[Island]:
@@ -583,8 +664,10 @@ class NavMesh:
         r = np.hypot(u - cu[self.cell_island], v - cv[self.cell_island]) * self.cell_size
         radius = np.zeros(len(count))
         np.maximum.at(radius, self.cell_island, r)
-        return [Island(int(k), float(count[k] * self.cell_size ** 2), float(radius[k]), int(count[k]),
-                       float(zmean[k])) for k in range(len(count))]
+        return [
+            Island(int(k), float(count[k] * self.cell_size**2), float(radius[k]), int(count[k]), float(zmean[k]))
+            for k in range(len(count))
+        ]
 
 
 def _file_pair(path) -> tuple[Path, Path]:

@@ -15,23 +15,22 @@ blocks, corner nodes to corner nodes within ``CORNER_RADIUS`` blocks. Weights ar
 3-D lengths. With about ``K ** 2`` times fewer nodes than cells, a Dijkstra over a
 whole island costs about a twentieth of the cell stencil graph's.
 
-Distance fields (:meth:`PathFinder.field`): nodes within ``SEED_RADIUS`` cells that
-the goal sees start at their exact distance and Dijkstra spreads it over the coarse
-graph (:meth:`CoarseGraph.spread`). A cell takes the bilinear interpolation of the 4
-lattice nodes around it where its straight legs to them are clear, and the distance
-of its own node if it is one and that is shorter; other cells (along walls) take
-the best node of the 3 x 3 blocks around them plus the straight leg, then relax ``RELAX_STEPS`` times over straight moves to the 16 cells
-around. Cells within ``EXACT_RADIUS`` cells that the goal sees get their 3-D
-Euclidean distance. Paths (:meth:`PathFinder.path`): the coarse Dijkstra path,
-string-pulled with its corner nodes as bend candidates and its bends tightened
-(``geodesic.string_pull``, ``geodesic.tighten_corners``); its length along the floor
-is the geodesic distance. Both stay within 2 % of the true shortest path in the
-known-answer layouts of the tests; on the 200k-triangle apartment of
-``bench/navmesh.py`` fields are within 1 % of the cell stencil graph's for 99 % of
-the cells (up to 4 % in a few cells squeezed between corners). Islands the coarse
-graph does not cover in one piece (slivers whose straight legs are all blocked) fall
-back to the cell stencil graph (``geodesic.stencil_graph``).
-"""
+Distance fields (:meth:`PathFinder.field`): nodes within ``SEED_RADIUS`` cells that the goal
+sees start at their exact distance and Dijkstra spreads it over the coarse graph
+(:meth:`CoarseGraph.spread`). A cell takes the bilinear interpolation of the 4 lattice nodes
+around it where its straight legs to them are clear, and the distance of its own node if it is
+one and that is shorter; other cells (along walls) take the best node of the 3 x 3 blocks around
+them plus the straight leg, then relax ``RELAX_STEPS`` times over straight moves to the 16 cells
+around. Cells within ``EXACT_RADIUS`` cells that the goal sees get their 3-D Euclidean distance.
+Paths (:meth:`PathFinder.path`): the coarse Dijkstra path, string-pulled with its corner nodes
+as bend candidates and its bends tightened (``geodesic.string_pull``,
+``geodesic.tighten_corners``); its length along the floor is the geodesic distance. Both stay
+within 2 % of the true shortest path in the known-answer layouts of the tests; on the
+200k-triangle apartment of ``bench/navmesh.py`` fields are within 1 % of the cell stencil
+graph's for 99 % of the cells (up to 4 % in a few cells squeezed between corners). Islands the
+coarse graph does not cover in one piece (slivers whose straight legs are all blocked) fall back
+to the cell stencil graph (``geodesic.stencil_graph``)."""
+
 from __future__ import annotations
 
 from collections import OrderedDict
@@ -41,8 +40,19 @@ import scipy.sparse
 from scipy.sparse import csgraph
 
 from scenekit.navmesh.geodesic import (
-    cached_move_chain, corner_cells, follow_chain, line_of_sight, predecessor_chain, reach, stencil_graph,
-    stencil_moves, stencil_radius_for, string_pull, surface_length, tighten_corners, with_source_edges,
+    cached_move_chain,
+    corner_cells,
+    follow_chain,
+    line_of_sight,
+    predecessor_chain,
+    reach,
+    stencil_graph,
+    stencil_moves,
+    stencil_radius_for,
+    string_pull,
+    surface_length,
+    tighten_corners,
+    with_source_edges,
 )
 
 __all__ = ["BLOCK_CELLS", "COARSE_RADIUS", "CoarseGraph", "PathFinder"]
@@ -106,8 +116,17 @@ class CoarseGraph:
         The island's cells all join the graph and its nodes are one component.
     """
 
-    def __init__(self, padded_links, cell_i, cell_j, cell_z, cell_island, cell_size,
-                 block: int = BLOCK_CELLS, radius: int = COARSE_RADIUS):
+    def __init__(
+        self,
+        padded_links,
+        cell_i,
+        cell_j,
+        cell_z,
+        cell_island,
+        cell_size,
+        block: int = BLOCK_CELLS,
+        radius: int = COARSE_RADIUS,
+    ):
         k, n = block, len(cell_z)
         self.block, self.radius, self.cell_size = k, radius, float(cell_size)
         self._links = padded_links
@@ -119,8 +138,9 @@ class CoarseGraph:
         src = np.repeat(np.arange(n), 4)
         dst = padded_links[:n].reshape(-1)
         inside = (dst >= 0) & (np.append(cell_block, -1)[dst] == cell_block[src])
-        pieces = scipy.sparse.csr_matrix((np.ones(int(inside.sum()), dtype=np.int8), (src[inside], dst[inside])),
-                                         shape=(n, n))
+        pieces = scipy.sparse.csr_matrix(
+            (np.ones(int(inside.sum()), dtype=np.int8), (src[inside], dst[inside])), shape=(n, n)
+        )
         _, piece = csgraph.connected_components(pieces, directed=False)
         o = (k - 1) // 2
         d2 = (cell_i - (bi * k + o)) ** 2 + (cell_j - (bj * k + o)) ** 2
@@ -169,7 +189,7 @@ class CoarseGraph:
         weights = np.zeros((n, 4))
         ok = np.ones(n, dtype=bool)
         for p in range(k * k):
-            cells = order[bounds[p]:bounds[p + 1]]
+            cells = order[bounds[p] : bounds[p + 1]]
             ox, oy = divmod(p, k)
             for c, (a, b) in enumerate(((0, 0), (1, 0), (0, 1), (1, 1))):
                 w = (ox / k if a else 1 - ox / k) * (oy / k if b else 1 - oy / k)
@@ -185,7 +205,9 @@ class CoarseGraph:
         self._interp_cells = rows
         used = weights[rows] > 0
         self._interp_matrix = scipy.sparse.csr_matrix(
-            (weights[rows][used], nodes[rows][used], np.append(0, np.cumsum(used.sum(axis=1)))), shape=(len(rows), self.m))
+            (weights[rows][used], nodes[rows][used], np.append(0, np.cumsum(used.sum(axis=1)))),
+            shape=(len(rows), self.m),
+        )
 
     def _attach(self, bi: np.ndarray, bj: np.ndarray) -> None:
         """For the cells without interpolation: nodes of the 3 x 3 blocks around with a clear straight leg."""
@@ -215,8 +237,12 @@ class CoarseGraph:
         self._att_leg[rank, column] = self._att_w
         # their straight moves to the 16 cells around (unit, diagonal and knight moves), for relaxation
         moves = stencil_moves(2)
-        dst = np.stack([follow_chain(self._links, others, cached_move_chain(a, b))
-                        for a, b in moves + [(-a, -b) for a, b in moves]])
+        dst = np.stack(
+            [
+                follow_chain(self._links, others, cached_move_chain(a, b))
+                for a, b in moves + [(-a, -b) for a, b in moves]
+            ]
+        )
         self._relax_cells = others
         self._relax_to = np.where(dst >= 0, dst, len(self._z))
         self._relax_w = np.where(dst >= 0, self._length(others[None], np.maximum(dst, 0)), np.inf)
@@ -259,8 +285,9 @@ class CoarseGraph:
         hit = reach(self._links, self.nodes[q], ni[node] - ni[q], nj[node] - nj[q]) == self.nodes[node]
         rows, cols = np.concatenate(rows + [q[hit]]), np.concatenate(cols + [node[hit]])
         w = self._length(self.nodes[rows], self.nodes[cols])
-        graph = scipy.sparse.coo_matrix((np.concatenate([w, w]), (np.concatenate([rows, cols]), np.concatenate([cols, rows]))),
-                                        shape=(m, m)).tocsr()
+        graph = scipy.sparse.coo_matrix(
+            (np.concatenate([w, w]), (np.concatenate([rows, cols]), np.concatenate([cols, rows]))), shape=(m, m)
+        ).tocsr()
         indptr = np.append(graph.indptr, graph.indptr[-1] + SEED_SLOTS).astype(np.int32)
         indices = np.concatenate([graph.indices, np.full(SEED_SLOTS, m)]).astype(np.int32)
         data = np.concatenate([graph.data, np.zeros(SEED_SLOTS)])
@@ -270,7 +297,7 @@ class CoarseGraph:
         islands = int(cell_island.max()) + 1
         joined = (self._interp_row >= 0) | (np.diff(self._att_ptr) > 0)
         ok = np.bincount(cell_island[~joined], minlength=islands) == 0
-        inner = self.graph[:self.m, :self.m]
+        inner = self.graph[: self.m, : self.m]
         _, comp = csgraph.connected_components(inner, directed=False)
         isl = cell_island[self.nodes]
         pairs = np.unique(np.stack([isl, comp], axis=1), axis=0)
@@ -281,11 +308,13 @@ class CoarseGraph:
     def end_nodes(self, cell: int) -> tuple[np.ndarray, np.ndarray]:
         """(nodes, leg lengths in meters) joined to ``cell``'s center by a clear straight leg."""
         row = self._interp_row[cell]
-        parts = [self._att_node[self._att_ptr[cell]:self._att_ptr[cell + 1]]]
+        parts = [self._att_node[self._att_ptr[cell] : self._att_ptr[cell + 1]]]
         if row >= 0:
-            parts.append(self._interp_matrix.indices[self._interp_matrix.indptr[row]:self._interp_matrix.indptr[row + 1]])
+            parts.append(
+                self._interp_matrix.indices[self._interp_matrix.indptr[row] : self._interp_matrix.indptr[row + 1]]
+            )
         if self.node_at[cell] >= 0:
-            parts.append(self.node_at[cell:cell + 1])
+            parts.append(self.node_at[cell : cell + 1])
         nodes = np.unique(np.concatenate(parts))
         return nodes, self._length(np.full(len(nodes), cell), self.nodes[nodes])
 
@@ -296,8 +325,8 @@ class CoarseGraph:
         g = self.graph
         g.indices[-SEED_SLOTS:] = self.m
         g.data[-SEED_SLOTS:] = 0.0
-        g.indices[len(g.indices) - SEED_SLOTS:][:len(order)] = seeds[order]
-        g.data[len(g.data) - SEED_SLOTS:][:len(order)] = weights[order]
+        g.indices[len(g.indices) - SEED_SLOTS :][: len(order)] = seeds[order]
+        g.data[len(g.data) - SEED_SLOTS :][: len(order)] = weights[order]
         out = csgraph.dijkstra(g, directed=True, indices=self.m, return_predecessors=predecessors)
         return (out[0][:-1], out[1]) if predecessors else out[:-1]
 
@@ -353,7 +382,9 @@ class PathFinder:
             n = len(cell_z)
             src, dst = np.repeat(np.arange(n), 4), np.asarray(links).reshape(-1)
             ok = dst >= 0
-            adjacency = scipy.sparse.csr_matrix((np.ones(int(ok.sum()), dtype=np.int8), (src[ok], dst[ok])), shape=(n, n))
+            adjacency = scipy.sparse.csr_matrix(
+                (np.ones(int(ok.sum()), dtype=np.int8), (src[ok], dst[ok])), shape=(n, n)
+            )
             cell_island = csgraph.connected_components(adjacency, directed=False)[1]
         self.cell_island = np.asarray(cell_island, dtype=np.int64)
         self._graph = None
@@ -382,8 +413,15 @@ class PathFinder:
         return self._coarse
 
     def _clear_from(self, uv: np.ndarray, cell: int, cells: np.ndarray) -> np.ndarray:
-        return line_of_sight(self.cell_index, self.padded_links, self.padded_z, np.repeat(uv[None], len(cells), 0),
-                                      np.full(len(cells), cell), self.cell_uv[cells], cells)
+        return line_of_sight(
+            self.cell_index,
+            self.padded_links,
+            self.padded_z,
+            np.repeat(uv[None], len(cells), 0),
+            np.full(len(cells), cell),
+            self.cell_uv[cells],
+            cells,
+        )
 
     def _legs(self, uv: np.ndarray, cell: int, cells: np.ndarray) -> np.ndarray:
         flat = np.hypot(*(self.cell_uv[cells] - uv).T) * self.cell_size
@@ -395,7 +433,9 @@ class PathFinder:
         if not coarse.island_ok[self.cell_island[goal_cell]]:
             return self._stencil_field(goal_uv, goal_cell)
         ci, cj = int(self.cell_uv[goal_cell, 0]), int(self.cell_uv[goal_cell, 1])
-        window = self.cell_index[:, max(cj - SEED_RADIUS, 0):cj + SEED_RADIUS + 1, max(ci - SEED_RADIUS, 0):ci + SEED_RADIUS + 1]
+        window = self.cell_index[
+            :, max(cj - SEED_RADIUS, 0) : cj + SEED_RADIUS + 1, max(ci - SEED_RADIUS, 0) : ci + SEED_RADIUS + 1
+        ]
         near = window[window >= 0].astype(np.int64)
         flat = np.hypot(*(self.cell_uv[near] - goal_uv).T)
         near = near[((coarse.node_at[near] >= 0) & (flat <= SEED_RADIUS)) | (flat <= EXACT_RADIUS)]
@@ -452,8 +492,7 @@ class PathFinder:
         uv = self.cell_uv[cells].copy()
         uv[0], uv[-1] = uv_a, uv_b
         length += np.hypot(*(uv[[1, -2]] - uv[[0, -1]]).T).sum() * self.cell_size
-        kept = string_pull(self.cell_index, self.padded_links, self.padded_z, uv, cells,
-                                    self.coarse.corner_cell[cells])
+        kept = string_pull(self.cell_index, self.padded_links, self.padded_z, uv, cells, self.coarse.corner_cell[cells])
         tight = tighten_corners(self.cell_index, self.padded_links, self.padded_z, uv[kept], cells[kept])
         return tight, cells[kept], float(length)
 

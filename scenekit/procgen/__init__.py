@@ -10,19 +10,57 @@ dataset uses ``scenekit.seeding.procgen_scene_seed(seed, i)``. Modules:
 - :mod:`~scenekit.procgen.apartment_mesh`, :mod:`~scenekit.procgen.tessellate` - layout -> triangle mesh.
 - :mod:`~scenekit.procgen.dataset_card` - YAML dataset cards (:class:`DatasetCard`, :func:`load_card`).
 """
+
 from scenekit.procgen.dataset_card import (
-    CARDS_DIR, DatasetCard, DatasetCardError, DatasetSplit, Recipe, card_from_dict, load_card, partition,
+    CARDS_DIR,
+    DatasetCard,
+    DatasetCardError,
+    DatasetSplit,
+    Recipe,
+    card_from_dict,
+    load_card,
+    partition,
 )
 from scenekit.procgen.floorplan import FloorPlan, FloorPlanError, plan_floor
 from scenekit.procgen.generator import (
-    GENERATOR_VERSION, MANIFEST_NAME, STYLE_PRESETS, STYLES, ApartmentSettings, ProcgenError, apartment_settings,
-    check_style, generate_apartment, generate_dataset, layout_apartment, scene_id, write_scene,
+    GENERATOR_VERSION,
+    MANIFEST_NAME,
+    STYLE_PRESETS,
+    STYLES,
+    ApartmentSettings,
+    ProcgenError,
+    apartment_settings,
+    check_style,
+    generate_apartment,
+    generate_dataset,
+    layout_apartment,
+    scene_id,
+    write_scene,
 )
 
 __all__ = [
-    "ApartmentSettings", "GENERATOR_VERSION", "MANIFEST_NAME", "ProcgenError", "STYLES", "STYLE_PRESETS",
-    "apartment_settings", "check_style", "generate_apartment", "generate_dataset", "layout_apartment",
-    "scene_id", "write_scene", "FloorPlan", "FloorPlanError", "plan_floor",
-    "CARDS_DIR", "DatasetCard", "DatasetCardError", "DatasetSplit", "Recipe", "card_from_dict", "load_card",
+    "ApartmentSettings",
+    "GENERATOR_VERSION",
+    "MANIFEST_NAME",
+    "ProcgenError",
+    "STYLES",
+    "STYLE_PRESETS",
+    "apartment_settings",
+    "check_style",
+    "generate_apartment",
+    "generate_dataset",
+    "layout_apartment",
+    "scene_id",
+    "write_scene",
+    "FloorPlan",
+    "FloorPlanError",
+    "plan_floor",
+    "CARDS_DIR",
+    "DatasetCard",
+    "DatasetCardError",
+    "DatasetSplit",
+    "Recipe",
+    "card_from_dict",
+    "load_card",
     "partition",
 ]

@@ -8,6 +8,7 @@ holes drop wall and ceiling triangles; scan noise moves vertices along their
 faces' normals. Stages, in the order :func:`surface_mesh` calls them:
 ``tessellate -> cut_holes -> weld -> add_noise``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,8 +17,7 @@ import numpy as np
 
 from scenekit.procgen.floorplan import FloorPlan
 from scenekit.procgen.furnish import Piece
-from scenekit.procgen.tessellate import (ALL_FACES, FACE_BITS, NO_BOTTOM, box_faces, grid_counts,
-                                 tessellate, weld)
+from scenekit.procgen.tessellate import ALL_FACES, FACE_BITS, NO_BOTTOM, box_faces, grid_counts, tessellate, weld
 
 #: Surface kinds of the triangles, in code order (``Scene.stats["kind_counts"]`` keys).
 KINDS = ("floor", "ceiling", "wall", "furniture", "clutter")
@@ -70,9 +70,12 @@ def layout_rectangles(layout: ApartmentLayout) -> tuple[np.ndarray, ...]:
     boxes, masks, box_kind = layout_boxes(layout)
     origins, u, v, owner = box_faces(boxes, masks)
     sheets = _floor_and_ceiling(layout.plan)
-    return (np.concatenate([sheets[0], origins]), np.concatenate([sheets[1], u]),
-            np.concatenate([sheets[2], v]),
-            np.concatenate([[FLOOR, CEILING], box_kind[owner]]).astype(np.int64))
+    return (
+        np.concatenate([sheets[0], origins]),
+        np.concatenate([sheets[1], u]),
+        np.concatenate([sheets[2], v]),
+        np.concatenate([[FLOOR, CEILING], box_kind[owner]]).astype(np.int64),
+    )
 
 
 def surface_mesh(
@@ -135,9 +138,17 @@ def layout_boxes(layout: ApartmentLayout) -> tuple[np.ndarray, np.ndarray, np.nd
         return [[c - half, a0, z0], [c + half, a1, z1]]
 
     for wall in plan.walls:
-        gaps = sorted((d for d in plan.doors if d.axis == wall.axis and abs(d.c - wall.c) < 1e-9
-                       and wall.a0 - 1e-9 <= d.a0 and d.a1 <= wall.a1 + 1e-9),
-                      key=lambda d: d.a0)
+        gaps = sorted(
+            (
+                d
+                for d in plan.doors
+                if d.axis == wall.axis
+                and abs(d.c - wall.c) < 1e-9
+                and wall.a0 - 1e-9 <= d.a0
+                and d.a1 <= wall.a1 + 1e-9
+            ),
+            key=lambda d: d.a0,
+        )
         start = wall.a0
         for door in gaps + [None]:
             end = wall.a1 if door is None else door.a0
@@ -147,10 +158,8 @@ def layout_boxes(layout: ApartmentLayout) -> tuple[np.ndarray, np.ndarray, np.nd
                 kinds.append(WALL)
             if door is not None:
                 if door.lintel:
-                    ends = FACE_BITS["-x"] | FACE_BITS["+x"] if wall.axis == 0 else \
-                        FACE_BITS["-y"] | FACE_BITS["+y"]
-                    boxes.append(wall_box(wall.axis, wall.c, door.a0, door.a1,
-                                          plan.door_height, height))
+                    ends = FACE_BITS["-x"] | FACE_BITS["+x"] if wall.axis == 0 else FACE_BITS["-y"] | FACE_BITS["+y"]
+                    boxes.append(wall_box(wall.axis, wall.c, door.a0, door.a1, plan.door_height, height))
                     masks.append(ALL_FACES & ~ends)
                     kinds.append(WALL)
                 start = door.a1
@@ -159,8 +168,7 @@ def layout_boxes(layout: ApartmentLayout) -> tuple[np.ndarray, np.ndarray, np.nd
             boxes.append(box)
             masks.append(NO_BOTTOM if box[0, 2] <= 1e-9 or not piece.on_floor else ALL_FACES)
             kinds.append(CLUTTER if piece.kind == "clutter" else FURNITURE)
-    return (np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 3), np.asarray(masks),
-            np.asarray(kinds, dtype=np.int64))
+    return (np.asarray(boxes, dtype=np.float64).reshape(-1, 2, 3), np.asarray(masks), np.asarray(kinds, dtype=np.int64))
 
 
 def _floor_and_ceiling(plan: FloorPlan) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -173,8 +181,7 @@ def _floor_and_ceiling(plan: FloorPlan) -> tuple[np.ndarray, np.ndarray, np.ndar
     return origins, u, v
 
 
-def cut_holes(vertices, faces, face_kind, rng, count: int, radius: tuple[float, float]
-              ) -> np.ndarray:
+def cut_holes(vertices, faces, face_kind, rng, count: int, radius: tuple[float, float]) -> np.ndarray:
     """(m,) bool faces to keep: ``count`` holes drop wall (above ``HOLE_MIN_HEIGHT_M``)
     and ceiling triangles whose centroid lies within a drawn radius of a random
     (area-weighted) wall or ceiling point. Never floor triangles."""
@@ -195,8 +202,7 @@ def cut_holes(vertices, faces, face_kind, rng, count: int, radius: tuple[float, 
     return keep
 
 
-def add_noise(vertices, faces, face_axis, rng, wall_noise: float, floor_unevenness: float
-              ) -> np.ndarray:
+def add_noise(vertices, faces, face_axis, rng, wall_noise: float, floor_unevenness: float) -> np.ndarray:
     """Scan-like surface noise; ``face_axis`` (m,) is each face's normal axis (0, 1, 2).
 
     Floor-level vertices follow a smooth height field (peak ``floor_unevenness``).

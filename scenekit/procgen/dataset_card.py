@@ -20,6 +20,7 @@ See ``datasets/README.md`` for the format::
       val1: [apt_004]
       val2: [apt_005]
 """
+
 from __future__ import annotations
 
 import re
@@ -30,8 +31,14 @@ from pathlib import Path
 
 import yaml
 
-from scenekit.procgen.generator import (ApartmentSettings, ProcgenError, apartment_settings, generate_apartment,
-                                        generate_dataset, scene_id)
+from scenekit.procgen.generator import (
+    ApartmentSettings,
+    ProcgenError,
+    apartment_settings,
+    generate_apartment,
+    generate_dataset,
+    scene_id,
+)
 from scenekit.scene import Scene
 from scenekit.seeding import dataset_split_rng, procgen_scene_seed
 
@@ -120,15 +127,19 @@ class DatasetCard:
     def split(self, split_name: str) -> DatasetSplit:
         """One split; an unknown name raises :class:`DatasetCardError` listing the card's splits."""
         if split_name not in self.splits:
-            raise DatasetCardError(f"{self._label()}: no split {split_name!r}; this card has "
-                                   f"{', '.join(self.splits)}")
+            raise DatasetCardError(f"{self._label()}: no split {split_name!r}; this card has {', '.join(self.splits)}")
         return DatasetSplit(self, split_name, self.splits[split_name])
 
     def scene(self, scene_id_: str) -> Scene:
         """Generate one scene in memory (no file)."""
         index = self._index(scene_id_)
-        return generate_apartment(self.style, procgen_scene_seed(self.seed, index),
-                                  self.recipe.target_triangles, self.settings, name=scene_id_)
+        return generate_apartment(
+            self.style,
+            procgen_scene_seed(self.seed, index),
+            self.recipe.target_triangles,
+            self.settings,
+            name=scene_id_,
+        )
 
     def materialize(self, out_dir: str | Path, progress: bool = True) -> dict[str, Path]:
         """Generate the missing scenes of the card in ``out_dir`` (existing files are reused).
@@ -147,9 +158,17 @@ class DatasetCard:
 
     def _materialize(self, ids: Sequence[str], out_dir, progress: bool) -> dict[str, Path]:
         try:
-            paths = generate_dataset(self.style, self.count, self.seed, out_dir, progress,
-                                     self.recipe.target_triangles, self.settings,
-                                     scene_ids=ids, reuse_existing=True)
+            paths = generate_dataset(
+                self.style,
+                self.count,
+                self.seed,
+                out_dir,
+                progress,
+                self.recipe.target_triangles,
+                self.settings,
+                scene_ids=ids,
+                reuse_existing=True,
+            )
         except ProcgenError as exc:
             raise DatasetCardError(f"{self._label()}: {exc}") from None
         return {path.stem: path for path in paths}
@@ -157,8 +176,7 @@ class DatasetCard:
     def _index(self, scene_id_: str) -> int:
         ids = self.scene_ids()
         if scene_id_ not in ids:
-            raise DatasetCardError(f"{self._label()}: no scene {scene_id_!r} "
-                                   f"(apt_000..{ids[-1]})")
+            raise DatasetCardError(f"{self._label()}: no scene {scene_id_!r} (apt_000..{ids[-1]})")
         return ids.index(scene_id_)
 
     def _label(self) -> str:
@@ -185,8 +203,7 @@ def load_card(path: str | Path) -> DatasetCard:
         path = CARDS_DIR / f"{path}.yaml"
     if not path.is_file():
         shipped = sorted(p.stem for p in CARDS_DIR.glob("*.yaml"))
-        raise DatasetCardError(f"{path}: no such card file (cards in {CARDS_DIR}: "
-                               f"{', '.join(shipped) or 'none'})")
+        raise DatasetCardError(f"{path}: no such card file (cards in {CARDS_DIR}: {', '.join(shipped) or 'none'})")
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
@@ -205,8 +222,7 @@ def card_from_dict(data: object, path: Path | None = None) -> DatasetCard:
         fail(f"a card must be a mapping of keys, got {type(data).__name__}")
     unknown = sorted(set(data) - set(REQUIRED_KEYS) - set(OPTIONAL_KEYS), key=str)
     if unknown:
-        fail(f"unknown key(s) {', '.join(map(str, unknown))}; valid: "
-             f"{', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)}")
+        fail(f"unknown key(s) {', '.join(map(str, unknown))}; valid: {', '.join(REQUIRED_KEYS + OPTIONAL_KEYS)}")
     missing = [k for k in REQUIRED_KEYS if k not in data]
     if missing:
         fail(f"missing key(s) {', '.join(missing)}")
@@ -227,8 +243,7 @@ def card_from_dict(data: object, path: Path | None = None) -> DatasetCard:
         fail(f"count must be an int >= 1, got {count!r}")
     recipe = _recipe(data.get("recipe") or {}, style, fail)
     splits = _splits(data["splits"], count, fail)
-    return DatasetCard(name, description.strip(), style, seed, count, recipe,
-                       types.MappingProxyType(splits), path)
+    return DatasetCard(name, description.strip(), style, seed, count, recipe, types.MappingProxyType(splits), path)
 
 
 def _recipe(raw, style: str, fail) -> Recipe:
@@ -236,11 +251,9 @@ def _recipe(raw, style: str, fail) -> Recipe:
         fail(f"recipe must be a mapping, got {raw!r}")
     unknown = sorted(set(raw) - set(RECIPE_KEYS), key=str)
     if unknown:
-        fail(f"unknown recipe key(s) {', '.join(map(str, unknown))}; valid: "
-             f"{', '.join(RECIPE_KEYS)}")
+        fail(f"unknown recipe key(s) {', '.join(map(str, unknown))}; valid: {', '.join(RECIPE_KEYS)}")
     target = raw.get("target_triangles")
-    if target is not None and (isinstance(target, bool) or not isinstance(target, int)
-                               or target < 1):
+    if target is not None and (isinstance(target, bool) or not isinstance(target, int) or target < 1):
         fail(f"recipe.target_triangles must be an int >= 1 or null, got {target!r}")
     settings = raw.get("settings") or {}
     if not isinstance(settings, dict):
@@ -257,8 +270,7 @@ def _splits(raw, count: int, fail) -> dict[str, tuple[str, ...]]:
         fail(f"splits must be a non-empty mapping of split name -> scene ids, got {raw!r}")
     unknown = sorted(set(raw) - set(SPLIT_NAMES), key=str)
     if unknown:
-        fail(f"unknown split name(s) {', '.join(map(str, unknown))}; valid: "
-             f"{', '.join(SPLIT_NAMES)}")
+        fail(f"unknown split name(s) {', '.join(map(str, unknown))}; valid: {', '.join(SPLIT_NAMES)}")
     valid = {scene_id(i) for i in range(count)}
     splits = {}
     for name in SPLIT_NAMES:
@@ -269,8 +281,10 @@ def _splits(raw, count: int, fail) -> dict[str, tuple[str, ...]]:
             fail(f"split {name} must be a non-empty list of scene ids, got {ids!r}")
         outside = [i for i in ids if i not in valid]
         if outside:
-            fail(f"split {name}: scene id(s) {', '.join(outside)} not in the dataset "
-                 f"(apt_000..{scene_id(count - 1)} for count {count})")
+            fail(
+                f"split {name}: scene id(s) {', '.join(outside)} not in the dataset "
+                f"(apt_000..{scene_id(count - 1)} for count {count})"
+            )
         repeated = sorted({i for i in ids if ids.count(i) > 1})
         if repeated:
             fail(f"split {name}: scene id(s) {', '.join(repeated)} listed twice")
@@ -286,8 +300,7 @@ def _splits(raw, count: int, fail) -> dict[str, tuple[str, ...]]:
     return splits
 
 
-def partition(scene_ids: Sequence[str], sizes: Mapping[str, int], seed: int
-              ) -> dict[str, list[str]]:
+def partition(scene_ids: Sequence[str], sizes: Mapping[str, int], seed: int) -> dict[str, list[str]]:
     """Disjoint random splits (without replacement) of the given sizes, each sorted.
 
     How the shipped cards' splits were drawn, e.g. Gibson-4+'s
@@ -298,6 +311,6 @@ def partition(scene_ids: Sequence[str], sizes: Mapping[str, int], seed: int
     order = dataset_split_rng(seed).permutation(len(scene_ids))
     out, start = {}, 0
     for name, size in sizes.items():
-        out[name] = sorted(scene_ids[i] for i in order[start:start + size])
+        out[name] = sorted(scene_ids[i] for i in order[start : start + size])
         start += size
     return out

@@ -20,6 +20,7 @@ Door centers keep ``wall_thickness / 2 + DOOR_JAMB_M`` plus half the door width
 from the ends of the wall stretch shared by the two rooms, so a door never cuts
 into a perpendicular wall.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -189,7 +190,12 @@ def plan_floor(
         cuts: list[_Cut] = []
         _split((0.0, 0.0, width, depth), rng, max_room_area, min_room_side, leaves, cuts)
         doors = _place_doors(
-            leaves, cuts, rng, wall_thickness, door_width, opening_probability,
+            leaves,
+            cuts,
+            rng,
+            wall_thickness,
+            door_width,
+            opening_probability,
             extra_door_probability,
         )
         if doors is not None:
@@ -209,9 +215,7 @@ def plan_floor(
     interiors = [(x0 + half, y0 + half, x1 - half, y1 - half) for x0, y0, x1, y1 in leaves]
     kinds = _room_kinds(interiors, rng)
     rooms = tuple(Room(b, i, k) for b, i, k in zip(leaves, interiors, kinds))
-    return FloorPlan(
-        width, depth, wall_thickness, wall_height, door_height, rooms, tuple(walls), tuple(doors)
-    )
+    return FloorPlan(width, depth, wall_thickness, wall_height, door_height, rooms, tuple(walls), tuple(doors))
 
 
 def _split(rect, rng, max_room_area, min_side, leaves, cuts) -> list[int]:
@@ -244,8 +248,7 @@ def _shared_stretches(cut: _Cut, leaves) -> list[tuple[float, float, int, int]]:
     along = (0, 2) if cut.axis == 0 else (1, 3)
 
     def touching(ids, edge):
-        return [(leaves[i][along[0]], leaves[i][along[1]], i) for i in ids
-                if abs(leaves[i][edge] - cut.c) < 1e-9]
+        return [(leaves[i][along[0]], leaves[i][along[1]], i) for i in ids if abs(leaves[i][edge] - cut.c) < 1e-9]
 
     side_a = touching(cut.side_a, hi)  # rooms below/left end at the cut
     side_b = touching(cut.side_b, lo)

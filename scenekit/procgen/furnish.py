@@ -14,6 +14,7 @@ kept only if it overlaps nothing, and if afterwards the floor cells farther than
 and holds at least ``MIN_REACHABLE_FRACTION`` of such cells. So a robot of
 radius < ``clearance`` can reach every door and almost all free floor.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,12 +36,29 @@ TRIES_PER_PIECE = 12
 
 # room kind -> [(template, placement, weight)]; the first entry is placed first and once
 _ROOM_CATALOG = {
-    "living": [("sofa", "wall", 3), ("table", "free", 2), ("shelf", "wall", 2),
-               ("cabinet", "wall", 2), ("armchair", "free", 1), ("chair", "free", 1)],
-    "bedroom": [("bed", "wall", 3), ("wardrobe", "wall", 2), ("desk", "wall", 1),
-                ("cabinet", "wall", 2), ("chair", "free", 1), ("shelf", "wall", 1)],
-    "kitchen": [("counter", "wall", 3), ("table", "free", 2), ("chair", "free", 2),
-                ("cabinet", "wall", 1), ("fridge", "wall", 1)],
+    "living": [
+        ("sofa", "wall", 3),
+        ("table", "free", 2),
+        ("shelf", "wall", 2),
+        ("cabinet", "wall", 2),
+        ("armchair", "free", 1),
+        ("chair", "free", 1),
+    ],
+    "bedroom": [
+        ("bed", "wall", 3),
+        ("wardrobe", "wall", 2),
+        ("desk", "wall", 1),
+        ("cabinet", "wall", 2),
+        ("chair", "free", 1),
+        ("shelf", "wall", 1),
+    ],
+    "kitchen": [
+        ("counter", "wall", 3),
+        ("table", "free", 2),
+        ("chair", "free", 2),
+        ("cabinet", "wall", 1),
+        ("fridge", "wall", 1),
+    ],
     "bathroom": [("bathtub", "wall", 2), ("toilet", "wall", 2), ("cabinet", "wall", 1)],
 }
 
@@ -132,8 +150,12 @@ class _RoomGrid:
         self.seeds = []
         for rect, seed in zones:
             self.keep_free[self._slices(rect)] = True
-            self.seeds.append((min(int((seed[1] - self.y0) / CELL_M), self.ny - 1),
-                               min(int((seed[0] - self.x0) / CELL_M), self.nx - 1)))
+            self.seeds.append(
+                (
+                    min(int((seed[1] - self.y0) / CELL_M), self.ny - 1),
+                    min(int((seed[0] - self.x0) / CELL_M), self.nx - 1),
+                )
+            )
 
     def _slices(self, rect) -> tuple[slice, slice]:
         x0, y0, x1, y1 = rect
@@ -145,8 +167,7 @@ class _RoomGrid:
 
     def inside(self, rect) -> bool:
         ix0, iy0, ix1, iy1 = self.interior
-        return rect[0] >= ix0 - 1e-9 and rect[1] >= iy0 - 1e-9 and rect[2] <= ix1 + 1e-9 \
-            and rect[3] <= iy1 + 1e-9
+        return rect[0] >= ix0 - 1e-9 and rect[1] >= iy0 - 1e-9 and rect[2] <= ix1 + 1e-9 and rect[3] <= iy1 + 1e-9
 
     def try_block(self, rect) -> bool:
         """Block ``rect`` if it overlaps nothing and the room stays passable."""
@@ -202,13 +223,13 @@ def _transform(parts: np.ndarray, origin, side: str, width: float, depth: float)
     """Map template boxes (local x along the wall, y away from it) into the world."""
     lo, hi = parts[:, 0], parts[:, 1]
     ox, oy = origin
-    if side == "south":      # back against the wall at low y
+    if side == "south":  # back against the wall at low y
         xs, ys = (ox + lo[:, 0], ox + hi[:, 0]), (oy + lo[:, 1], oy + hi[:, 1])
-    elif side == "north":    # back against the wall at high y
+    elif side == "north":  # back against the wall at high y
         xs, ys = (ox + width - hi[:, 0], ox + width - lo[:, 0]), (oy - hi[:, 1], oy - lo[:, 1])
     elif side == "west":
         xs, ys = (ox + lo[:, 1], ox + hi[:, 1]), (oy + lo[:, 0], oy + hi[:, 0])
-    else:                    # east
+    else:  # east
         xs, ys = (ox - hi[:, 1], ox - lo[:, 1]), (oy + lo[:, 0], oy + hi[:, 0])
     out = np.empty_like(parts)
     out[:, 0, 0], out[:, 1, 0] = xs
@@ -236,11 +257,14 @@ def _place(grid: _RoomGrid, rng, name, mode, width, depth, parts) -> Piece | Non
                 continue
             s = rng.uniform(0.0, along - width)
             gap = WALL_GAP_M
-            ox, oy = {"south": (ix0 + s, iy0 + gap), "north": (ix0 + s, iy1 - gap),
-                      "west": (ix0 + gap, iy0 + s), "east": (ix1 - gap, iy0 + s)}[side]
+            ox, oy = {
+                "south": (ix0 + s, iy0 + gap),
+                "north": (ix0 + s, iy1 - gap),
+                "west": (ix0 + gap, iy0 + s),
+                "east": (ix1 - gap, iy0 + s),
+            }[side]
         boxes = _transform(parts, (ox, oy), side, width, depth)
-        rect = (boxes[:, 0, 0].min(), boxes[:, 0, 1].min(), boxes[:, 1, 0].max(),
-                boxes[:, 1, 1].max())
+        rect = (boxes[:, 0, 0].min(), boxes[:, 0, 1].min(), boxes[:, 1, 0].max(), boxes[:, 1, 1].max())
         if grid.try_block(rect):
             return Piece(name, boxes, tuple(float(v) for v in rect))
     return None
@@ -268,9 +292,13 @@ def _boxes(*rows) -> np.ndarray:
 
 
 def _legged(w, d, h, top=0.04, leg=0.05):
-    return _boxes((0, 0, h - top, w, d, h), (0, 0, 0, leg, leg, h - top),
-                  (w - leg, 0, 0, w, leg, h - top), (0, d - leg, 0, leg, d, h - top),
-                  (w - leg, d - leg, 0, w, d, h - top))
+    return _boxes(
+        (0, 0, h - top, w, d, h),
+        (0, 0, 0, leg, leg, h - top),
+        (w - leg, 0, 0, w, leg, h - top),
+        (0, d - leg, 0, leg, d, h - top),
+        (w - leg, d - leg, 0, w, d, h - top),
+    )
 
 
 def _bed(rng):
@@ -281,8 +309,17 @@ def _bed(rng):
 
 def _sofa(rng):
     w, d = rng.uniform(1.6, 2.4), rng.uniform(0.8, 0.95)
-    return w, d, _boxes((0, 0, 0, w, 0.2, 0.85), (0.2, 0.2, 0, w - 0.2, d, 0.42),
-                        (0, 0.2, 0, 0.2, d, 0.6), (w - 0.2, 0.2, 0, w, d, 0.6)), None
+    return (
+        w,
+        d,
+        _boxes(
+            (0, 0, 0, w, 0.2, 0.85),
+            (0.2, 0.2, 0, w - 0.2, d, 0.42),
+            (0, 0.2, 0, 0.2, d, 0.6),
+            (w - 0.2, 0.2, 0, w, d, 0.6),
+        ),
+        None,
+    )
 
 
 def _armchair(rng):
@@ -343,7 +380,17 @@ def _toilet(rng):
 
 
 _TEMPLATES = {
-    "bed": _bed, "sofa": _sofa, "armchair": _armchair, "table": _table, "desk": _desk,
-    "chair": _chair, "shelf": _shelf, "wardrobe": _wardrobe, "cabinet": _cabinet,
-    "counter": _counter, "fridge": _fridge, "bathtub": _bathtub, "toilet": _toilet,
+    "bed": _bed,
+    "sofa": _sofa,
+    "armchair": _armchair,
+    "table": _table,
+    "desk": _desk,
+    "chair": _chair,
+    "shelf": _shelf,
+    "wardrobe": _wardrobe,
+    "cabinet": _cabinet,
+    "counter": _counter,
+    "fridge": _fridge,
+    "bathtub": _bathtub,
+    "toilet": _toilet,
 }

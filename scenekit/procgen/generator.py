@@ -28,6 +28,7 @@ Randomness
 same seed gives bit-identical arrays; scene ``index`` of a dataset uses
 :func:`scenekit.seeding.procgen_scene_seed` ``(seed, index)``.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -63,8 +64,7 @@ def _range(value, name: str, lo: float, hi: float) -> tuple[float, float]:
     except (TypeError, ValueError):
         raise ProcgenError(f"ApartmentSettings.{name} must be a pair [min, max], got {value!r}")
     if not (lo <= a <= b <= hi):
-        raise ProcgenError(f"ApartmentSettings.{name} must satisfy {lo} <= min <= max <= {hi}, "
-                           f"got {value!r}")
+        raise ProcgenError(f"ApartmentSettings.{name} must satisfy {lo} <= min <= max <= {hi}, got {value!r}")
     return a, b
 
 
@@ -135,33 +135,53 @@ class ApartmentSettings:
     hole_radius_m: tuple[float, float] = (0.1, 0.35)
 
     def __post_init__(self):
-        ranges = {"footprint_area_m2": (10, 2000), "wall_thickness_m": (0.05, 0.4),
-                  "wall_height_m": (2.3, 5), "door_width_m": (0.6, 2),
-                  "door_height_m": (1.8, 3), "hole_radius_m": (0.01, 1)}
+        ranges = {
+            "footprint_area_m2": (10, 2000),
+            "wall_thickness_m": (0.05, 0.4),
+            "wall_height_m": (2.3, 5),
+            "door_width_m": (0.6, 2),
+            "door_height_m": (1.8, 3),
+            "hole_radius_m": (0.01, 1),
+        }
         for name, (lo, hi) in ranges.items():
             object.__setattr__(self, name, _range(getattr(self, name), name, lo, hi))
-        numbers = {"max_aspect": (1, 4), "max_room_area_m2": (4, 500),
-                   "min_room_side_m": (2, 20), "opening_probability": (0, 1),
-                   "extra_door_probability": (0, 1), "furniture_per_m2": (0, 1),
-                   "clutter_per_m2": (0, 2), "passage_clearance_m": (0, 0.6),
-                   "wall_noise_m": (0, 0.05), "floor_unevenness_m": (0, 0.1),
-                   "holes_per_m2": (0, 1)}
+        numbers = {
+            "max_aspect": (1, 4),
+            "max_room_area_m2": (4, 500),
+            "min_room_side_m": (2, 20),
+            "opening_probability": (0, 1),
+            "extra_door_probability": (0, 1),
+            "furniture_per_m2": (0, 1),
+            "clutter_per_m2": (0, 2),
+            "passage_clearance_m": (0, 0.6),
+            "wall_noise_m": (0, 0.05),
+            "floor_unevenness_m": (0, 0.1),
+            "holes_per_m2": (0, 1),
+        }
         for name, (lo, hi) in numbers.items():
             object.__setattr__(self, name, _number(getattr(self, name), name, lo, hi))
         if self.edge_length_m is not None:
-            object.__setattr__(self, "edge_length_m",
-                               _number(self.edge_length_m, "edge_length_m", 0.02, 10))
+            object.__setattr__(self, "edge_length_m", _number(self.edge_length_m, "edge_length_m", 0.02, 10))
         if self.door_height_m[1] > self.wall_height_m[0] - 0.1:
-            raise ProcgenError(f"ApartmentSettings.door_height_m {self.door_height_m} must stay "
-                               f"0.1 m below wall_height_m {self.wall_height_m}")
+            raise ProcgenError(
+                f"ApartmentSettings.door_height_m {self.door_height_m} must stay "
+                f"0.1 m below wall_height_m {self.wall_height_m}"
+            )
 
 
 STYLE_PRESETS: Mapping[str, ApartmentSettings] = {
     "scan": ApartmentSettings(),
     "cad": ApartmentSettings(
-        footprint_area_m2=(45.0, 100.0), max_room_area_m2=18.0, opening_probability=0.1,
-        extra_door_probability=0.1, furniture_per_m2=0.18, clutter_per_m2=0.15,
-        edge_length_m=None, wall_noise_m=0.0, floor_unevenness_m=0.0, holes_per_m2=0.0,
+        footprint_area_m2=(45.0, 100.0),
+        max_room_area_m2=18.0,
+        opening_probability=0.1,
+        extra_door_probability=0.1,
+        furniture_per_m2=0.18,
+        clutter_per_m2=0.15,
+        edge_length_m=None,
+        wall_noise_m=0.0,
+        floor_unevenness_m=0.0,
+        holes_per_m2=0.0,
     ),
 }
 
@@ -173,8 +193,7 @@ def check_style(style) -> str:
     return style
 
 
-def apartment_settings(style: str, overrides: Mapping[str, object] | None = None
-                       ) -> ApartmentSettings:
+def apartment_settings(style: str, overrides: Mapping[str, object] | None = None) -> ApartmentSettings:
     """The preset of ``style`` with some fields replaced (e.g. from a dataset card).
 
     Raises
@@ -187,8 +206,7 @@ def apartment_settings(style: str, overrides: Mapping[str, object] | None = None
     names = [f.name for f in dataclasses.fields(ApartmentSettings)]
     unknown = sorted(set(overrides) - set(names))
     if unknown:
-        raise ProcgenError(f"unknown apartment setting(s) {', '.join(unknown)}; "
-                           f"valid: {', '.join(names)}")
+        raise ProcgenError(f"unknown apartment setting(s) {', '.join(unknown)}; valid: {', '.join(names)}")
     return dataclasses.replace(preset, **overrides)
 
 
@@ -197,8 +215,7 @@ def scene_id(index: int) -> str:
     return f"apt_{index:03d}"
 
 
-def layout_apartment(style: str, seed: int, settings: ApartmentSettings | None = None
-                     ) -> ApartmentLayout:
+def layout_apartment(style: str, seed: int, settings: ApartmentSettings | None = None) -> ApartmentLayout:
     """The layout inside ``generate_apartment(style, seed, settings=settings)``."""
     settings = _resolve(style, settings)
     return _layout(settings, np.random.default_rng(_check_seed(seed)))
@@ -240,11 +257,9 @@ def generate_apartment(
     """
     settings = _resolve(style, settings)
     rng = np.random.default_rng(_check_seed(seed))
-    integer = isinstance(target_triangles, (int, np.integer)) and not isinstance(
-        target_triangles, bool)
+    integer = isinstance(target_triangles, (int, np.integer)) and not isinstance(target_triangles, bool)
     if target_triangles is not None and (not integer or target_triangles < 1):
-        raise ProcgenError(f"target_triangles must be a positive int or None, got "
-                           f"{target_triangles!r}")
+        raise ProcgenError(f"target_triangles must be a positive int or None, got {target_triangles!r}")
     layout = _layout(settings, rng)
     plan = layout.plan
     origins, u, v, kind = layout_rectangles(layout)
@@ -252,22 +267,41 @@ def generate_apartment(
     if target_triangles is not None:
         edge = edge_length_for(u, v, int(target_triangles))
         if edge is None:
-            raise ProcgenError(f"target_triangles={target_triangles} is below the {2 * len(u)} "
-                               f"triangles of this apartment without subdivision")
+            raise ProcgenError(
+                f"target_triangles={target_triangles} is below the {2 * len(u)} "
+                f"triangles of this apartment without subdivision"
+            )
     holes = int(rng.poisson(settings.holes_per_m2 * plan.footprint_area))
-    mesh = surface_mesh(origins, u, v, kind, edge, rng, holes, settings.hole_radius_m,
-                        settings.wall_noise_m, settings.floor_unevenness_m)
+    mesh = surface_mesh(
+        origins,
+        u,
+        v,
+        kind,
+        edge,
+        rng,
+        holes,
+        settings.hole_radius_m,
+        settings.wall_noise_m,
+        settings.floor_unevenness_m,
+    )
     scene = Scene.from_arrays(mesh.vertices, mesh.faces, name=name)
     stats = {
-        "generator": "scenekit.procgen", "generator_version": GENERATOR_VERSION,
-        "style": style, "seed": int(seed), "rooms": len(plan.rooms),
-        "room_kinds": [room.kind for room in plan.rooms], "doors": len(plan.doors),
+        "generator": "scenekit.procgen",
+        "generator_version": GENERATOR_VERSION,
+        "style": style,
+        "seed": int(seed),
+        "rooms": len(plan.rooms),
+        "room_kinds": [room.kind for room in plan.rooms],
+        "doors": len(plan.doors),
         "openings": sum(not d.lintel for d in plan.doors),
         "furniture": sum(p.kind != "clutter" for p in layout.pieces),
         "clutter": sum(p.kind == "clutter" for p in layout.pieces),
-        "footprint_m2": plan.footprint_area, "free_floor_m2": layout.free_area,
-        "wall_height_m": plan.wall_height, "wall_thickness_m": plan.wall_thickness,
-        "holes": holes, "edge_length_m": edge,
+        "footprint_m2": plan.footprint_area,
+        "free_floor_m2": layout.free_area,
+        "wall_height_m": plan.wall_height,
+        "wall_thickness_m": plan.wall_thickness,
+        "holes": holes,
+        "edge_length_m": edge,
         "kind_counts": {k: int((mesh.face_kind == i).sum()) for i, k in enumerate(KINDS)},
     }
     return dataclasses.replace(scene, stats=stats)
@@ -341,8 +375,9 @@ def generate_dataset(
     wanted = all_ids if scene_ids is None else list(scene_ids)
     unknown = sorted(set(wanted) - set(all_ids))
     if unknown:
-        raise ProcgenError(f"scene ids {', '.join(unknown)} are not in a dataset of {count} "
-                           f"scenes (apt_000..{all_ids[-1]})")
+        raise ProcgenError(
+            f"scene ids {', '.join(unknown)} are not in a dataset of {count} scenes (apt_000..{all_ids[-1]})"
+        )
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _check_manifest(out_dir, style, seed, target_triangles, settings)
@@ -351,17 +386,20 @@ def generate_dataset(
         path = out_dir / f"{sid}.glb"
         if not (reuse_existing and path.is_file()):
             index = all_ids.index(sid)
-            scene = generate_apartment(style, procgen_scene_seed(seed, index), target_triangles,
-                                       settings, name=sid)
+            scene = generate_apartment(style, procgen_scene_seed(seed, index), target_triangles, settings, name=sid)
             write_scene(scene, path)
         paths.append(path)
     return paths
 
 
 def _check_manifest(out_dir: Path, style, seed, target_triangles, settings) -> None:
-    record = {"generator_version": GENERATOR_VERSION, "style": style, "seed": seed,
-              "target_triangles": None if target_triangles is None else int(target_triangles),
-              "settings": dataclasses.asdict(settings)}
+    record = {
+        "generator_version": GENERATOR_VERSION,
+        "style": style,
+        "seed": seed,
+        "target_triangles": None if target_triangles is None else int(target_triangles),
+        "settings": dataclasses.asdict(settings),
+    }
     record = json.loads(json.dumps(record))  # tuples -> lists, as read back
     manifest = out_dir / MANIFEST_NAME
     if manifest.is_file():
@@ -371,13 +409,16 @@ def _check_manifest(out_dir: Path, style, seed, target_triangles, settings) -> N
             raise ProcgenError(f"{manifest}: unreadable ({exc}); delete the folder") from None
         if existing != record:
             changed = sorted(k for k in record if existing.get(k) != record[k])
-            raise ProcgenError(f"{out_dir} holds scenes generated with another recipe "
-                               f"(differs in {', '.join(changed)}); use another folder or "
-                               f"delete it")
+            raise ProcgenError(
+                f"{out_dir} holds scenes generated with another recipe "
+                f"(differs in {', '.join(changed)}); use another folder or "
+                f"delete it"
+            )
         return
     if any(out_dir.glob("apt_*.glb")):
-        raise ProcgenError(f"{out_dir} holds apt_*.glb scenes but no {MANIFEST_NAME}; "
-                           f"use another folder or delete them")
+        raise ProcgenError(
+            f"{out_dir} holds apt_*.glb scenes but no {MANIFEST_NAME}; use another folder or delete them"
+        )
     manifest.write_text(json.dumps(record, indent=1, sort_keys=True) + "\n")
 
 
@@ -392,8 +433,7 @@ def _resolve(style, settings: ApartmentSettings | None) -> ApartmentSettings:
     if settings is None:
         return STYLE_PRESETS[style]
     if not isinstance(settings, ApartmentSettings):
-        raise ProcgenError(f"settings must be an ApartmentSettings or None, got "
-                           f"{type(settings).__name__}")
+        raise ProcgenError(f"settings must be an ApartmentSettings or None, got {type(settings).__name__}")
     return settings
 
 
@@ -412,6 +452,5 @@ def _layout(settings: ApartmentSettings, rng: np.random.Generator) -> ApartmentL
         opening_probability=s.opening_probability,
         extra_door_probability=s.extra_door_probability,
     )
-    pieces, free_area = furnish(plan, rng, s.furniture_per_m2, s.clutter_per_m2,
-                                s.passage_clearance_m)
+    pieces, free_area = furnish(plan, rng, s.furniture_per_m2, s.clutter_per_m2, s.passage_clearance_m)
     return ApartmentLayout(plan, tuple(pieces), free_area)

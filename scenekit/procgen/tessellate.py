@@ -5,6 +5,7 @@ its triangles face ``u x v``. A rectangle cut into ``nu x nv`` cells gives
 ``2 nu nv`` triangles. :func:`edge_length_for` picks the cell size that makes a
 set of rectangles come out at a requested triangle count.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -60,8 +61,12 @@ def box_faces(boxes: np.ndarray, masks: np.ndarray) -> tuple[np.ndarray, ...]:
         owners.append(keep)
     owner = np.concatenate(owners)
     order = np.argsort(owner, kind="stable")
-    return (np.concatenate(origins)[order], np.concatenate(us)[order],
-            np.concatenate(vs)[order], owner[order].astype(np.int64))
+    return (
+        np.concatenate(origins)[order],
+        np.concatenate(us)[order],
+        np.concatenate(vs)[order],
+        owner[order].astype(np.int64),
+    )
 
 
 def grid_counts(u: np.ndarray, v: np.ndarray, edge_length: float | None) -> tuple[np.ndarray, ...]:
@@ -102,8 +107,9 @@ def edge_length_for(u: np.ndarray, v: np.ndarray, target: int) -> float | None:
     return small if abs(count(small) - target) <= abs(count(big) - target) else big
 
 
-def tessellate(origins: np.ndarray, u: np.ndarray, v: np.ndarray, nu: np.ndarray,
-               nv: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def tessellate(
+    origins: np.ndarray, u: np.ndarray, v: np.ndarray, nu: np.ndarray, nv: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Cut every rectangle into its grid of triangles.
 
     Parameters
@@ -144,8 +150,7 @@ def tessellate(origins: np.ndarray, u: np.ndarray, v: np.ndarray, nu: np.ndarray
     return vertices, faces.reshape(-1, 3).astype(np.int64), np.repeat(cell_rect, 2)
 
 
-def weld(vertices: np.ndarray, faces: np.ndarray, quantum: float = 1e-4
-         ) -> tuple[np.ndarray, np.ndarray]:
+def weld(vertices: np.ndarray, faces: np.ndarray, quantum: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
     """Merge vertices within ``quantum`` meters (on a grid) and drop unused ones."""
     q = np.round((vertices - vertices.min(axis=0)) / quantum).astype(np.int64)
     span = q.max(axis=0) + 1

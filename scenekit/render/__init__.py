@@ -7,10 +7,19 @@ import this package (its names are loaded on first use). World frame: z up, mete
   :class:`DepthSource`, :class:`CameraPose`, :class:`DepthSensorError`.
 - :mod:`~scenekit.render.actors` - :class:`ActorSet` (cylinders, boxes, humans) and their ray kernels.
 """
+
 from scenekit.render.actors import HUMAN_HEIGHT_M, HUMAN_PARTS, HUMAN_RADIUS_M, ActorSet
 from scenekit.render.depth import PRESETS, CameraPose, DepthSensor, DepthSensorError, DepthSensorSettings, DepthSource
 
 __all__ = [
-    "ActorSet", "HUMAN_HEIGHT_M", "HUMAN_PARTS", "HUMAN_RADIUS_M",
-    "CameraPose", "DepthSensor", "DepthSensorError", "DepthSensorSettings", "DepthSource", "PRESETS",
+    "ActorSet",
+    "HUMAN_HEIGHT_M",
+    "HUMAN_PARTS",
+    "HUMAN_RADIUS_M",
+    "CameraPose",
+    "DepthSensor",
+    "DepthSensorError",
+    "DepthSensorSettings",
+    "DepthSource",
+    "PRESETS",
 ]

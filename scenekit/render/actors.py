@@ -27,6 +27,7 @@ when entry <= exit and entry > 0. A camera *inside* an actor does not see that a
 
 The intersection kernels live here; :class:`~scenekit.render.depth.DepthSensor` calls them.
 """
+
 from __future__ import annotations
 
 import math
@@ -141,8 +142,16 @@ class ActorSet:
                 raise _input_error(f"ActorSet.{name} must be > 0, got {getattr(self, name)}")
 
     @classmethod
-    def unchecked(cls, cylinder_xy=None, cylinder_base_z=None, cylinder_height=None, cylinder_radius=None,
-                  box_center=None, box_half_extents=None, box_yaw=None) -> "ActorSet":
+    def unchecked(
+        cls,
+        cylinder_xy=None,
+        cylinder_base_z=None,
+        cylinder_height=None,
+        cylinder_radius=None,
+        box_center=None,
+        box_half_extents=None,
+        box_yaw=None,
+    ) -> "ActorSet":
         """An ActorSet from arrays the caller guarantees, with no checks (a per-step hot path).
 
         For library code that builds the arrays itself each step (the crowd, pushed
@@ -152,8 +161,7 @@ class ActorSet:
         anything that comes from users.
         """
         actors = object.__new__(cls)
-        given = (cylinder_xy, cylinder_base_z, cylinder_height, cylinder_radius, box_center,
-                 box_half_extents, box_yaw)
+        given = (cylinder_xy, cylinder_base_z, cylinder_height, cylinder_radius, box_center, box_half_extents, box_yaw)
         for name, value in zip(_FIELDS, given):
             object.__setattr__(actors, name, _EMPTY[name] if value is None else value)
         return actors
@@ -218,9 +226,7 @@ class ActorSet:
         """One set holding the actors of both."""
         if not isinstance(other, ActorSet):
             raise _input_error(f"can merge only an ActorSet, got {type(other).__name__}")
-        return ActorSet(
-            *(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _FIELDS)
-        )
+        return ActorSet(*(np.concatenate([getattr(self, f), getattr(other, f)]) for f in _FIELDS))
 
     @cached_property
     def z_low(self) -> np.ndarray:
@@ -230,10 +236,12 @@ class ActorSet:
     @cached_property
     def z_high(self) -> np.ndarray:
         """(len(self),) float64: top of each actor, meters (cylinders first, then boxes)."""
-        return np.concatenate([
-            self.cylinder_base_z + self.cylinder_height,
-            self.box_center[:, 2] + self.box_half_extents[:, 2],
-        ])
+        return np.concatenate(
+            [
+                self.cylinder_base_z + self.cylinder_height,
+                self.box_center[:, 2] + self.box_half_extents[:, 2],
+            ]
+        )
 
     def bounding_corners(self, heading: float = 0.0) -> np.ndarray:
         """(len(self), 8, 3) float64: corners of a box enclosing each actor (cylinders first).
@@ -241,12 +249,15 @@ class ActorSet:
         A cylinder's enclosing square is turned to ``heading`` (radians about +z; the
         camera yaw gives the narrowest screen rectangle); a box's corners are its own.
         """
-        center = np.concatenate([
-            np.c_[self.cylinder_xy, self.cylinder_base_z + 0.5 * self.cylinder_height], self.box_center])
-        half = np.concatenate([
-            np.c_[self.cylinder_radius, self.cylinder_radius, 0.5 * self.cylinder_height],
-            self.box_half_extents,
-        ])
+        center = np.concatenate(
+            [np.c_[self.cylinder_xy, self.cylinder_base_z + 0.5 * self.cylinder_height], self.box_center]
+        )
+        half = np.concatenate(
+            [
+                np.c_[self.cylinder_radius, self.cylinder_radius, 0.5 * self.cylinder_height],
+                self.box_half_extents,
+            ]
+        )
         yaw = np.concatenate([np.full(self.cylinder_count, float(heading)), self.box_yaw])
         signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
         local = signs[None] * half[:, None, :]  # (n, 8, 3)
@@ -259,8 +270,13 @@ class ActorSet:
 
 
 _FIELDS = (
-    "cylinder_xy", "cylinder_base_z", "cylinder_height", "cylinder_radius",
-    "box_center", "box_half_extents", "box_yaw",
+    "cylinder_xy",
+    "cylinder_base_z",
+    "cylinder_height",
+    "cylinder_radius",
+    "box_center",
+    "box_half_extents",
+    "box_yaw",
 )
 #: Read-only empty arrays for the fields an ``ActorSet.unchecked`` call leaves out.
 _EMPTY = {name: np.zeros(shape) for name, shape in zip(_FIELDS, ((0, 2), (0,), (0,), (0,), (0, 3), (0, 3), (0,)))}
@@ -324,8 +340,13 @@ def _box_axes(actors: ActorSet, eye, forward, right, up):
     for axis in (0, 1):
         angle = actors.box_yaw + 0.5 * math.pi * axis
         ex, ey = np.cos(angle), np.sin(angle)
-        yield (px * ex + py * ey, forward[0] * ex + forward[1] * ey, right[0] * ex + right[1] * ey,
-               up[0] * ex + up[1] * ey, actors.box_half_extents[:, axis])
+        yield (
+            px * ex + py * ey,
+            forward[0] * ex + forward[1] * ey,
+            right[0] * ex + right[1] * ey,
+            up[0] * ex + up[1] * ey,
+            actors.box_half_extents[:, axis],
+        )
 
 
 def _flat_view(depth: np.ndarray) -> np.ndarray:
@@ -463,8 +484,9 @@ def _candidate_rows(t0, t1, low, high, y_rows):
     return pair, np.arange(len(pair)) + (start - np.cumsum(count) + count)[pair]
 
 
-def composite_general(depth, actors: ActorSet, eye, forward, right, up, x_cols, y_rows,
-                      focal: float, max_depth: float) -> None:
+def composite_general(
+    depth, actors: ActorSet, eye, forward, right, up, x_cols, y_rows, focal: float, max_depth: float
+) -> None:
     """Any-pitch path: full per-ray solve over each actor's screen rectangle, in place.
 
     Each actor's bounding box is clipped to the near plane and projected; the rays in
@@ -481,8 +503,7 @@ def composite_general(depth, actors: ActorSet, eye, forward, right, up, x_cols, 
         return
     height, width = depth.shape
     heading = math.atan2(forward[1], forward[0]) if abs(forward[2]) < 1.0 else 0.0
-    r0, r1, c0, c1, keep = _screen_rectangles(actors, heading, eye, forward, right, up, focal,
-                                              height, width, max_depth)
+    r0, r1, c0, c1, keep = _screen_rectangles(actors, heading, eye, forward, right, up, focal, height, width, max_depth)
     w = np.where(keep, np.maximum(c1 - c0, 0), 0)
     h = np.where(keep, np.maximum(r1 - r0, 0), 0)
     area = w * h
@@ -505,11 +526,14 @@ def composite_general(depth, actors: ActorSet, eye, forward, right, up, x_cols, 
         # |q + t d_xy|^2 = r^2 with d_xy = F + x R + y U; F, U along the heading, R across
         flat = math.hypot(forward[0], forward[1])  # |F| = cos(pitch) > 0
         rise = (up[0] * forward[0] + up[1] * forward[1]) / flat  # U along the heading
-        b = (qx * forward[0] + qy * forward[1])[k] + x * (qx * right[0] + qy * right[1])[k] \
+        b = (
+            (qx * forward[0] + qy * forward[1])[k]
+            + x * (qx * right[0] + qy * right[1])[k]
             + y * (qx * up[0] + qy * up[1])[k]
+        )
         along = flat + y * rise
         a = np.maximum(along * along + x * x, _TINY)
-        disc = b * b - a * (qx * qx + qy * qy - actors.cylinder_radius ** 2)[k]
+        disc = b * b - a * (qx * qx + qy * qy - actors.cylinder_radius**2)[k]
         root = np.sqrt(np.maximum(disc, 0.0))
         miss = disc < 0
         t0[:split] = np.where(miss, np.inf, (-b - root) / a)

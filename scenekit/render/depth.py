@@ -41,6 +41,7 @@ either give the sensor ``num_threads=1`` or call ``open3d.utility.set_max_thread
 once at worker start (process-wide, open3d 0.20); with the installed open3d 0.20 the
 environment variable ``TBB_NUM_THREADS=1`` had the same effect.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,7 +58,12 @@ from scenekit.scene import Scene
 from scenekit.settings import check_int, check_real, checked_keys
 
 __all__ = [
-    "ActorSet", "CameraPose", "DepthSensor", "DepthSensorError", "DepthSensorSettings", "DepthSource",
+    "ActorSet",
+    "CameraPose",
+    "DepthSensor",
+    "DepthSensorError",
+    "DepthSensorSettings",
+    "DepthSource",
 ]
 
 MAX_PIXELS_PER_SIDE = 4096
@@ -115,18 +121,17 @@ class DepthSensorSettings:
         for name in ("width", "height"):  # pixels
             check_int("DepthSensorSettings", name, getattr(self, name), 1, MAX_PIXELS_PER_SIDE, DepthSensorError)
         for name, low, high, low_open in _RANGES:
-            value = check_real("DepthSensorSettings", name, getattr(self, name), low, high, DepthSensorError,
-                               low_open=low_open)
+            value = check_real(
+                "DepthSensorSettings", name, getattr(self, name), low, high, DepthSensorError, low_open=low_open
+            )
             object.__setattr__(self, name, value)
         if not self.min_depth < self.max_depth:
             raise DepthSensorError(
-                "DepthSensorSettings: min_depth must be < max_depth, "
-                f"got {self.min_depth} >= {self.max_depth}"
+                f"DepthSensorSettings: min_depth must be < max_depth, got {self.min_depth} >= {self.max_depth}"
             )
         if not _is_int(self.num_threads) or self.num_threads < 0:
             raise DepthSensorError(
-                "DepthSensorSettings.num_threads must be an integer >= 0 (0 = automatic), "
-                f"got {self.num_threads!r}"
+                f"DepthSensorSettings.num_threads must be an integer >= 0 (0 = automatic), got {self.num_threads!r}"
             )
         if not isinstance(self.level_fast_path, (bool, np.bool_)):
             raise DepthSensorError(
@@ -460,20 +465,36 @@ class DepthSensor:
                 continue
             pose, frame = poses[b], np.full((h, w), np.inf, np.float32)
             if self._level:
-                composite_level(frame, frame_actors, pose.eye, pose.forward, pose.right,
-                                self._x_cols, self._y_rows, self._inv_y_rows)
+                composite_level(
+                    frame,
+                    frame_actors,
+                    pose.eye,
+                    pose.forward,
+                    pose.right,
+                    self._x_cols,
+                    self._y_rows,
+                    self._inv_y_rows,
+                )
             else:
-                composite_general(frame, frame_actors, pose.eye, pose.forward, pose.right, pose.up,
-                                  self._x_cols, self._y_rows, self._focal, cull_depth)
+                composite_general(
+                    frame,
+                    frame_actors,
+                    pose.eye,
+                    pose.forward,
+                    pose.right,
+                    pose.up,
+                    self._x_cols,
+                    self._y_rows,
+                    self._focal,
+                    cull_depth,
+                )
             drawn[b] = frame
         basis = np.array([(pose.right, pose.up, pose.forward) for pose in poses], np.float32)  # (B, 3, 3)
         origins = np.array([pose.eye for pose in poses]) - self._offset  # (B, 3) float64
         for axis in range(3):  # one strided fill per axis is ~3x faster than a (B, N, 3) broadcast
-            rays[:, :, axis] = origins[:, axis:axis + 1]
+            rays[:, :, axis] = origins[:, axis : axis + 1]
         np.matmul(self._cam_dirs[None], basis, out=rays[:, :, 3:])
-        hits = self._raycaster.cast_rays(
-            self._o3d.core.Tensor.from_numpy(rays), nthreads=self.settings.num_threads
-        )
+        hits = self._raycaster.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.settings.num_threads)
         # open3d hands float32 back under its own dtype instance; numpy's ufunc.at takes its
         # fast path only for the canonical one (~17x slower otherwise): give callers that
         depth = hits["t_hit"].numpy().view(np.float32).reshape(count, h, w)

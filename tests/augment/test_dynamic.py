@@ -1,4 +1,5 @@
 """DynamicObstacles and its schedules: counts per step, training only, validation."""
+
 import pytest
 
 from augment import AugmentError, Constant, DynamicObstacles, Linear, ramp

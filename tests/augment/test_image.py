@@ -1,4 +1,5 @@
 """Crop and Cutout: geometry, statistics (fixed seeds, thousands of frames), modes, errors."""
+
 import math
 
 import numpy as np
@@ -207,7 +208,9 @@ def test_cutout_in_evaluation_mode_is_the_identity_and_draws_nothing():
 
 
 def test_cutout_raises_when_the_largest_area_cannot_fit_the_frame():
-    with pytest.raises(AugmentError, match=r"cannot fit in a 2x100 frame; expected max scale <= 0.06667 for this frame, got 0.33"):
+    with pytest.raises(
+        AugmentError, match=r"cannot fit in a 2x100 frame; expected max scale <= 0.06667 for this frame, got 0.33"
+    ):
         Cutout()(torch.ones(1, 1, 2, 100), generator=generator(0))
 
 

@@ -1,4 +1,5 @@
 """Shared checker run over every image operator and the image part of parsed stacks."""
+
 import pytest
 import torch
 

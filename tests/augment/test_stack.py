@@ -1,4 +1,5 @@
 """parse_stack / AugmentStack: parts, order, canonical text, round trip, errors."""
+
 import pytest
 import torch
 

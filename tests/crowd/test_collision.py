@@ -1,4 +1,5 @@
 """crowd.PedestrianCollisions: the 0.3 m center-distance rule, python-fcl against the analytic check."""
+
 import math
 
 import numpy as np
@@ -80,13 +81,16 @@ def test_fcl_bodies_are_allocated_once_per_episode():
     assert checker.count == 7 and len(checker._fcl.pedestrians) == 7
 
 
-@pytest.mark.parametrize("kwargs, message", [
-    ({"agent_radius": 0.3}, "below collision_distance"),
-    ({"agent_radius": -0.1}, "agent_radius"),
-    ({"collision_distance": float("inf")}, "collision_distance"),
-    ({"agent_height": "tall"}, "agent_height"),
-    ({"backend": "bullet"}, r"PedestrianCollisions.backend: expected one of \['analytic', 'fcl'\], got 'bullet'"),
-])
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"agent_radius": 0.3}, "below collision_distance"),
+        ({"agent_radius": -0.1}, "agent_radius"),
+        ({"collision_distance": float("inf")}, "collision_distance"),
+        ({"agent_height": "tall"}, "agent_height"),
+        ({"backend": "bullet"}, r"PedestrianCollisions.backend: expected one of \['analytic', 'fcl'\], got 'bullet'"),
+    ],
+)
 def test_bad_settings_raise(kwargs, message):
     with pytest.raises(CrowdError, match=message):
         PedestrianCollisions(**kwargs)

@@ -1,4 +1,5 @@
 """crowd.Crowd: episode endpoints, determinism, ping-pong motion against a step-by-step reference."""
+
 import math
 
 import numpy as np
@@ -6,8 +7,8 @@ import pytest
 import trimesh
 
 from crowd import Crowd, CrowdError, CrowdSettings
-from scenekit.render.actors import ActorSet
 from scenekit.navmesh import build_navmesh
+from scenekit.render.actors import ActorSet
 from scenekit.robot import LOCOBOT, RobotError, RobotSpec
 from scenekit.scene import Scene
 
@@ -71,6 +72,7 @@ def reference_walk(path, speed, omega, dt, steps):
 
     Returns (steps, 3) positions and (steps,) headings after each step.
     """
+
     def heading_to(p, q):
         return math.atan2(q[1] - p[1], q[0] - p[0])
 
@@ -125,28 +127,36 @@ def test_settings_defaults_are_the_papers():
     assert CrowdSettings.from_dict(s.to_dict()) == s
 
 
-@pytest.mark.parametrize("values, message", [
-    ({"relax_factor": 0.0}, "relax_factor"),
-    ({"relax_factor": 1.5}, "relax_factor"),
-    ({"min_endpoint_distance": -1.0}, "min_endpoint_distance"),
-    ({"speed_factor_min": 1.0, "speed_factor_max": 0.9}, "speed_factor_min"),
-    ({"max_tries": 0}, "max_tries"),
-    ({"max_tries": 2.5}, "max_tries"),
-    ({"human_height": float("nan")}, "human_height"),
-    ({"collision_distance": True}, r"CrowdSettings.collision_distance: expected a number in \(0, 10\], got True"),
-    ({"min_relaxed_distance": 4.0}, "min_relaxed_distance"),
-    ({"start_position": "middle"},
-     r"CrowdSettings.start_position: expected one of \['endpoint', 'along_path'\], got 'middle'"),
-    ({"actor_shape": "robot"}, r"CrowdSettings.actor_shape: expected one of \['human', 'cylinder'\], got 'robot'"),
-])
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        ({"relax_factor": 0.0}, "relax_factor"),
+        ({"relax_factor": 1.5}, "relax_factor"),
+        ({"min_endpoint_distance": -1.0}, "min_endpoint_distance"),
+        ({"speed_factor_min": 1.0, "speed_factor_max": 0.9}, "speed_factor_min"),
+        ({"max_tries": 0}, "max_tries"),
+        ({"max_tries": 2.5}, "max_tries"),
+        ({"human_height": float("nan")}, "human_height"),
+        ({"collision_distance": True}, r"CrowdSettings.collision_distance: expected a number in \(0, 10\], got True"),
+        ({"min_relaxed_distance": 4.0}, "min_relaxed_distance"),
+        (
+            {"start_position": "middle"},
+            r"CrowdSettings.start_position: expected one of \['endpoint', 'along_path'\], got 'middle'",
+        ),
+        ({"actor_shape": "robot"}, r"CrowdSettings.actor_shape: expected one of \['human', 'cylinder'\], got 'robot'"),
+    ],
+)
 def test_bad_settings_raise_naming_the_field(values, message):
     with pytest.raises(CrowdError, match=message):
         CrowdSettings(**values)
 
 
 def test_from_dict_rejects_unknown_keys_listing_the_valid_ones(tmp_path):
-    with pytest.raises(CrowdError, match=r"CrowdSettings: unknown key\(s\) \['min_endpoint_distanse'\]; "
-                                         r"valid keys: .*'min_endpoint_distance'"):
+    with pytest.raises(
+        CrowdError,
+        match=r"CrowdSettings: unknown key\(s\) \['min_endpoint_distanse'\]; "
+        r"valid keys: .*'min_endpoint_distance'",
+    ):
         CrowdSettings.from_dict({"min_endpoint_distanse": 3.0})
     with pytest.raises(CrowdError, match="CrowdSettings: expected a mapping of CrowdSettings fields, got list"):
         CrowdSettings.from_dict([("max_tries", 5)])
@@ -386,7 +396,7 @@ def test_along_path_starts_lie_on_the_path_clear_of_the_agent(room):
     starts = crowd.positions
     assert np.all(np.hypot(*(starts - START)[:, :2].T) >= 0.5)
     for i, path in enumerate(crowd.paths):
-        assert distance_to_polyline(starts[i:i + 1], path)[0] < 1e-9
+        assert distance_to_polyline(starts[i : i + 1], path)[0] < 1e-9
     assert not np.allclose(starts, crowd.endpoints[:, 0])  # not every one at its first endpoint
     again = Crowd(room, 18, settings=settings)
     again.reset(np.random.default_rng(9), START)

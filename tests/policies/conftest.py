@@ -1,4 +1,5 @@
 """Fixtures of the policies tests."""
+
 import pytest
 import torch
 

@@ -1,5 +1,6 @@
 """The ``policies`` command line: argument checks before any heavy work, and a tiny real run end to end
 (train on procgen-mini, kill -9, resume, select on val1, eval on val2, baselines)."""
+
 import json
 import os
 import signal
@@ -18,8 +19,12 @@ import policies.train.runner
 from policies.cli import main
 from policies.train import latest_checkpoint
 
-TINY = {"train": {"ppo": {"num_steps_per_env": 8},
-                  "model": {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}}}
+TINY = {
+    "train": {
+        "ppo": {"num_steps_per_env": 8},
+        "model": {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16},
+    }
+}
 STEPS_PER_UPDATE = 2 * 8  # --envs 2, num_steps_per_env 8
 
 
@@ -27,8 +32,12 @@ def forbid_heavy_work(monkeypatch):
     def heavy(*args, **kwargs):
         raise AssertionError("heavy work started before the arguments were checked")
 
-    for module, name in ((policies.train.runner, "run_training"), (policies.envs.scenes, "prepare_scenes"),
-                         (policies.evaluate.run, "run_evaluation"), (policies.evaluate.run, "run_selection")):
+    for module, name in (
+        (policies.train.runner, "run_training"),
+        (policies.envs.scenes, "prepare_scenes"),
+        (policies.evaluate.run, "run_evaluation"),
+        (policies.evaluate.run, "run_selection"),
+    ):
         monkeypatch.setattr(module, name, heavy)
 
 
@@ -56,7 +65,7 @@ TRAIN_ERRORS = [
     (["--workers=-1"], "expected an integer >= 0"),
     (["--precision", "fp16"], "ModelConfig.precision: expected one of ['auto', 'fp32', 'bf16'], got 'fp16'"),
     (["--bogus"], "unrecognized arguments: --bogus"),
-]  # fmt: skip
+]
 if not torch.cuda.is_available():
     TRAIN_ERRORS.append((["--device", "cuda"], "CUDA is not available"))
 
@@ -72,11 +81,17 @@ def test_bad_train_arguments_fail_in_one_line_before_anything_heavy(args, messag
 def test_train_needs_an_out_folder_and_a_readable_config(tmp_path, capsys, monkeypatch):
     forbid_heavy_work(monkeypatch)
     fails_with(capsys, ["train"], "--out is required")
-    fails_with(capsys, ["train", "--out", str(tmp_path / "r"), "--config", str(tmp_path / "none.yaml")],
-               "cannot read the config")
+    fails_with(
+        capsys,
+        ["train", "--out", str(tmp_path / "r"), "--config", str(tmp_path / "none.yaml")],
+        "cannot read the config",
+    )
     (tmp_path / "bad.yaml").write_text("train: {num_env: 4}\n")
-    fails_with(capsys, ["train", "--out", str(tmp_path / "r"), "--config", str(tmp_path / "bad.yaml")],
-               "unknown key(s) ['num_env']")
+    fails_with(
+        capsys,
+        ["train", "--out", str(tmp_path / "r"), "--config", str(tmp_path / "bad.yaml")],
+        "unknown key(s) ['num_env']",
+    )
 
 
 EVAL_ERRORS = [
@@ -89,12 +104,13 @@ EVAL_ERRORS = [
     (["eval", "--baseline", "random", "--pedestrians=-2"], "expected an integer >= 0"),
     (["eval", "--baseline", "random", "--episodes-file", "nothere.json.gz"], "no such file"),
     (["select", "no/such/run"], "no such run folder"),
-]  # fmt: skip
+]
 
 
 @pytest.mark.parametrize("args, message", EVAL_ERRORS, ids=[" ".join(a) for a, _ in EVAL_ERRORS])
-def test_bad_eval_and_select_arguments_fail_in_one_line_before_anything_heavy(args, message, tmp_path, capsys,
-                                                                              monkeypatch):  # fmt: skip
+def test_bad_eval_and_select_arguments_fail_in_one_line_before_anything_heavy(
+    args, message, tmp_path, capsys, monkeypatch
+):
     forbid_heavy_work(monkeypatch)
     monkeypatch.chdir(tmp_path)
     fails_with(capsys, [*args, "--data-dir", str(tmp_path / "data")], message)
@@ -109,11 +125,37 @@ def run(tmp_path_factory):
     root = tmp_path_factory.mktemp("cli")
     out, data = root / "run", root / "data"
     (root / "tiny.yaml").write_text(yaml.safe_dump(TINY))
-    argv = ["train", "--scenes", "procgen-mini", "--num-train-scenes", "1", "--depth-size", "40", "--envs", "2",
-            "--workers", "0", "--checkpoint-every", "1", "--augment", "dyn:1+crop", "--config", str(root / "tiny.yaml"),
-            "--data-dir", str(data), "--out", str(out), "--quiet"]  # fmt: skip
-    process = subprocess.Popen([sys.executable, "-m", "policies", *argv, "--steps", "1e6"], cwd=root,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)  # fmt: skip
+    argv = [
+        "train",
+        "--scenes",
+        "procgen-mini",
+        "--num-train-scenes",
+        "1",
+        "--depth-size",
+        "40",
+        "--envs",
+        "2",
+        "--workers",
+        "0",
+        "--checkpoint-every",
+        "1",
+        "--augment",
+        "dyn:1+crop",
+        "--config",
+        str(root / "tiny.yaml"),
+        "--data-dir",
+        str(data),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
+    process = subprocess.Popen(
+        [sys.executable, "-m", "policies", *argv, "--steps", "1e6"],
+        cwd=root,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
     try:
         deadline = time.monotonic() + 300
         while latest_checkpoint(out) is None and process.poll() is None and time.monotonic() < deadline:
@@ -138,8 +180,12 @@ def test_a_killed_run_resumes_at_its_newest_checkpoint_and_keeps_its_files(run):
     saved = torch.load(out / "checkpoints" / names[-1], map_location="cpu", weights_only=True)
     assert saved["iter"] == killed_at + 2
     config = yaml.safe_load((out / "config.yaml").read_text())
-    assert (config["task"], config["scenes"], config["split"], config["augment"]) == ("pointnav", "procgen-mini",
-                                                                                    "train", "dyn:1+crop")  # fmt: skip
+    assert (config["task"], config["scenes"], config["split"], config["augment"]) == (
+        "pointnav",
+        "procgen-mini",
+        "train",
+        "dyn:1+crop",
+    )
     assert config["train"]["seed"] == 0 and config["depth_size"] == 40 and config["num_train_scenes"] == 1
     assert config["train"]["total_steps"] == (killed_at + 2) * STEPS_PER_UPDATE
     assert config["resolved"]["pedestrians"]["at_start"] == 1
@@ -153,8 +199,11 @@ def test_a_killed_run_resumes_at_its_newest_checkpoint_and_keeps_its_files(run):
 def test_resume_refuses_a_changed_run_and_a_fresh_start_refuses_an_existing_run(run, capsys):
     out, data, _ = run
     fails_with(capsys, ["train", "--out", str(out), "--resume", "--task", "socialnav"], "task differ from")
-    fails_with(capsys, ["train", "--out", str(out), "--data-dir", str(data), "--num-train-scenes", "1"],
-               "already holds checkpoints")
+    fails_with(
+        capsys,
+        ["train", "--out", str(out), "--data-dir", str(data), "--num-train-scenes", "1"],
+        "already holds checkpoints",
+    )
 
 
 def test_select_on_val1_then_eval_on_val2_uses_the_selected_checkpoint(run, capsys):
@@ -187,8 +236,31 @@ def test_baselines_run_on_the_same_episodes_as_the_agent(run, tmp_path):
     shas = []
     for baseline in ("random", "forward"):
         folder = tmp_path / baseline
-        assert main(["eval", "--baseline", baseline, "--scenes", "procgen-mini", "--split", "val2", "--episodes", "2",
-                     "--workers", "0", "--plots", "0", "--data-dir", str(data), "--out", str(folder), "--quiet"]) == 0
+        assert (
+            main(
+                [
+                    "eval",
+                    "--baseline",
+                    baseline,
+                    "--scenes",
+                    "procgen-mini",
+                    "--split",
+                    "val2",
+                    "--episodes",
+                    "2",
+                    "--workers",
+                    "0",
+                    "--plots",
+                    "0",
+                    "--data-dir",
+                    str(data),
+                    "--out",
+                    str(folder),
+                    "--quiet",
+                ]
+            )
+            == 0
+        )
         metrics = json.loads((folder / "metrics.json").read_text())
         assert metrics["policy"] == baseline and metrics["episodes"] == 2
         shas.append(metrics["episodes_sha256"])

@@ -1,4 +1,5 @@
 """The scenekit command line, end to end on tiny scenes."""
+
 import numpy as np
 import pytest
 import trimesh
@@ -81,8 +82,21 @@ def test_episodes_then_topdown_with_an_episode(scans, tmp_path, capsys):
 
     png = tmp_path / "map.png"
     first = episodes[0]
-    assert main(["topdown", str(scans / first.scene_id), "--out", str(png),
-                 "--episodes", str(eps), "--episode", first.episode_id]) == 0
+    assert (
+        main(
+            [
+                "topdown",
+                str(scans / first.scene_id),
+                "--out",
+                str(png),
+                "--episodes",
+                str(eps),
+                "--episode",
+                first.episode_id,
+            ]
+        )
+        == 0
+    )
     image = np.asarray(Image.open(png).convert("RGB"))
     assert image.shape[0] > 100 and image.shape[1] > 100
     # start (green) and goal (red) markers are drawn

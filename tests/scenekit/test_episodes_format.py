@@ -1,4 +1,5 @@
 """Habitat PointNav json.gz layout: frame conversion and round trips."""
+
 import gzip
 import json
 import math
@@ -20,9 +21,13 @@ from scenekit.episodes import (
 
 def _episode(i=0, yaw=0.3):
     return PointNavEpisode(
-        episode_id=str(i), scene_id="apt_000.glb",
-        start_position=np.array([1.0, 2.0, 0.05]), start_yaw=yaw,
-        goal_position=np.array([-3.0, 4.5, 0.0]), goal_radius=0.2, geodesic_distance=6.25,
+        episode_id=str(i),
+        scene_id="apt_000.glb",
+        start_position=np.array([1.0, 2.0, 0.05]),
+        start_yaw=yaw,
+        goal_position=np.array([-3.0, 4.5, 0.0]),
+        goal_radius=0.2,
+        geodesic_distance=6.25,
     )
 
 
@@ -73,11 +78,19 @@ def test_same_episodes_same_bytes(tmp_path):
 
 
 def test_reads_a_habitat_file_with_extra_fields(tmp_path):
-    raw = {"episodes": [{
-        "episode_id": 7, "scene_id": "data/scene_datasets/gibson/Adrian.glb",
-        "start_position": [0.5, 0.1, 1.0], "start_rotation": [0, 0.7071068, 0, 0.7071068],
-        "goals": [{"position": [2.0, 0.1, -1.0], "radius": None}],
-        "info": {"geodesic_distance": 3.1, "difficulty": "easy"}, "shortest_paths": None}]}
+    raw = {
+        "episodes": [
+            {
+                "episode_id": 7,
+                "scene_id": "data/scene_datasets/gibson/Adrian.glb",
+                "start_position": [0.5, 0.1, 1.0],
+                "start_rotation": [0, 0.7071068, 0, 0.7071068],
+                "goals": [{"position": [2.0, 0.1, -1.0], "radius": None}],
+                "info": {"geodesic_distance": 3.1, "difficulty": "easy"},
+                "shortest_paths": None,
+            }
+        ]
+    }
     path = tmp_path / "habitat.json"
     path.write_text(json.dumps(raw))
     (ep,) = load_episodes(path)
@@ -97,8 +110,19 @@ def test_bad_files_name_file_and_episode(tmp_path):
     with pytest.raises(EpisodeError, match="bad.json: not a Habitat episodes file"):
         load_episodes(bad)
     nogoal = tmp_path / "nogoal.json"
-    nogoal.write_text(json.dumps({"episodes": [{"episode_id": "3", "scene_id": "a.glb",
-                                                "start_position": [0, 0, 0],
-                                                "start_rotation": [0, 0, 0, 1]}]}))
+    nogoal.write_text(
+        json.dumps(
+            {
+                "episodes": [
+                    {
+                        "episode_id": "3",
+                        "scene_id": "a.glb",
+                        "start_position": [0, 0, 0],
+                        "start_rotation": [0, 0, 0, 1],
+                    }
+                ]
+            }
+        )
+    )
     with pytest.raises(EpisodeError, match=r"nogoal.json: episode #0 \(id 3\).*goals"):
         load_episodes(nogoal)

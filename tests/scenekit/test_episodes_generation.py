@@ -1,11 +1,16 @@
 """PointNav episode generation with Habitat's rules on a real navmesh."""
+
 import hashlib
 
 import numpy as np
 import pytest
 
 from scenekit.episodes import (
-    EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, validate_episode,
+    EpisodeError,
+    EpisodeSettings,
+    PointNavEpisode,
+    generate_episodes,
+    validate_episode,
 )
 from scenekit.navmesh import build_navmesh
 from scenekit.seeding import episode_generation_rng, scene_sequence
@@ -19,11 +24,16 @@ def _scene(boxes, name="rooms"):
 @pytest.fixture(scope="module")
 def two_rooms():
     """Two 6 x 6 m rooms joined by a door in a wall, plus a separate 3 x 3 m platform far away."""
-    return build_navmesh(_scene([
-        ((0, 0, -0.1), (13, 6, 0)),                       # floor of both rooms
-        ((6, 0, 0), (6.2, 2.5, 2.5)), ((6, 3.5, 0), (6.2, 6, 2.5)),  # wall with a 1 m door
-        ((30, 0, -0.1), (33, 3, 0)),                      # an island of its own
-    ]))
+    return build_navmesh(
+        _scene(
+            [
+                ((0, 0, -0.1), (13, 6, 0)),  # floor of both rooms
+                ((6, 0, 0), (6.2, 2.5, 2.5)),
+                ((6, 3.5, 0), (6.2, 6, 2.5)),  # wall with a 1 m door
+                ((30, 0, -0.1), (33, 3, 0)),  # an island of its own
+            ]
+        )
+    )
 
 
 def test_episodes_follow_habitat_rules(two_rooms):
@@ -63,8 +73,13 @@ def test_same_seed_same_episodes(two_rooms):
 
 def test_too_small_scene_is_a_clear_error(two_rooms):
     with pytest.raises(EpisodeError, match="found only 0 of 3 episodes"):
-        generate_episodes(two_rooms, "rooms.glb", 3, np.random.default_rng(0),
-                          EpisodeSettings(min_geodesic=25.0, max_geodesic=30.0, max_attempts_per_episode=20))
+        generate_episodes(
+            two_rooms,
+            "rooms.glb",
+            3,
+            np.random.default_rng(0),
+            EpisodeSettings(min_geodesic=25.0, max_geodesic=30.0, max_attempts_per_episode=20),
+        )
 
 
 def test_goal_on_another_island_is_rejected(two_rooms):
@@ -81,17 +96,26 @@ def test_goal_on_another_island_is_rejected(two_rooms):
 def test_bad_settings():
     with pytest.raises(EpisodeError, match="min_geodesic < max_geodesic"):
         EpisodeSettings(min_geodesic=5, max_geodesic=2)
-    with pytest.raises(EpisodeError, match=r"EpisodeSettings: unknown key\(s\) \['max_geodesik'\]; "
-                                           r"valid keys: .*'max_geodesic'"):
+    with pytest.raises(
+        EpisodeError,
+        match=r"EpisodeSettings: unknown key\(s\) \['max_geodesik'\]; "
+        r"valid keys: .*'max_geodesic'",
+    ):
         EpisodeSettings.from_dict({"max_geodesik": 3})
 
 
-@pytest.mark.parametrize("values, message", [
-    ({"goal_radius": 0.0}, r"EpisodeSettings.goal_radius: expected a number in \(0, inf\), got 0.0"),
-    ({"ratio_threshold": 0.9}, r"EpisodeSettings.ratio_threshold: expected a number in \[1, inf\), got 0.9"),
-    ({"retries_per_goal": 0}, r"EpisodeSettings.retries_per_goal: expected an int in \[1, inf\], got 0"),
-    ({"min_geodesic": 5.0, "max_geodesic": 2.0}, r"EpisodeSettings: need min_geodesic < max_geodesic, got 5.0, 2.0"),
-])
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        ({"goal_radius": 0.0}, r"EpisodeSettings.goal_radius: expected a number in \(0, inf\), got 0.0"),
+        ({"ratio_threshold": 0.9}, r"EpisodeSettings.ratio_threshold: expected a number in \[1, inf\), got 0.9"),
+        ({"retries_per_goal": 0}, r"EpisodeSettings.retries_per_goal: expected an int in \[1, inf\], got 0"),
+        (
+            {"min_geodesic": 5.0, "max_geodesic": 2.0},
+            r"EpisodeSettings: need min_geodesic < max_geodesic, got 5.0, 2.0",
+        ),
+    ],
+)
 def test_bad_settings_name_the_field_range_and_value(values, message):
     with pytest.raises(EpisodeError, match=message):
         EpisodeSettings(**values)

@@ -1,4 +1,5 @@
 """scenekit.load_scene: formats, up axis, units, cleaning and bad input."""
+
 import numpy as np
 import pytest
 import trimesh

@@ -1,4 +1,5 @@
 """scenekit.settings.checked_keys: the key check every settings class's from_dict uses."""
+
 from dataclasses import dataclass
 
 import pytest
@@ -22,15 +23,20 @@ def test_known_keys_pass_as_a_new_dict():
     assert out == values and out is not values
     assert checked_keys({}, Example, SettingsError) == {}
     assert checked_keys({"preset": "x", "steps": 3}, Example, SettingsError, extra=("preset",)) == {
-        "preset": "x", "steps": 3}
+        "preset": "x",
+        "steps": 3,
+    }
 
 
 def test_unknown_keys_raise_the_callers_error_naming_them_and_the_valid_keys():
     with pytest.raises(SettingsError) as error:
         checked_keys({"radius": 1.0, "stpes": 3, "colour": 1}, Example, SettingsError)
     assert str(error.value) == "Example: unknown key(s) ['colour', 'stpes']; valid keys: ['radius', 'steps']"
-    with pytest.raises(SettingsError, match=r"^Config\.task: unknown key\(s\) \['preset'\]; "
-                                            r"valid keys: \['radius', 'steps', 'resolved'\]$"):
+    with pytest.raises(
+        SettingsError,
+        match=r"^Config\.task: unknown key\(s\) \['preset'\]; "
+        r"valid keys: \['radius', 'steps', 'resolved'\]$",
+    ):
         checked_keys({"preset": 1}, Example, SettingsError, where="Config.task", extra=("resolved",))
     with pytest.raises(SettingsError, match=r"unknown key\(s\) \['1'\]"):  # non-string YAML keys too
         checked_keys({1: 2}, Example, SettingsError)

@@ -1,5 +1,6 @@
 """InteractiveNav: the disturbance metrics on hand-computed cases, object placement along the shortest
 path, drawing the objects, and pushing them through pybullet in tiny hand-built scenes."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -9,13 +10,27 @@ import numpy as np
 import pytest
 
 from policies.envs import NavEnv, NavEnvConfig
-from policies.envs.interactive import (CATALOG, InteractiveError, InteractiveSettings, in_view, object_actors,
-                                       place_objects, points_along)
-from scenekit.robot import LOCOBOT, RobotSpec
-from policies.envs.tasks import (InteractiveNavTask, StepFacts, TaskSettings, dynamic_disturbance,
-                                 effort_efficiency, interactive_navigation_score, kinematic_disturbance)
-from scenekit.render.depth import DepthSensorSettings
+from policies.envs.interactive import (
+    CATALOG,
+    InteractiveError,
+    InteractiveSettings,
+    in_view,
+    object_actors,
+    place_objects,
+    points_along,
+)
+from policies.envs.tasks import (
+    InteractiveNavTask,
+    StepFacts,
+    TaskSettings,
+    dynamic_disturbance,
+    effort_efficiency,
+    interactive_navigation_score,
+    kinematic_disturbance,
+)
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
+from scenekit.render.depth import DepthSensorSettings
+from scenekit.robot import LOCOBOT, RobotSpec
 from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
@@ -24,9 +39,14 @@ G = 9.8
 
 def room(width, depth, inside=(), wall=0.1, height=2.5):
     """A closed room [0, width] x [0, depth] (floor top at z = 0) with ``inside`` boxes."""
-    return [(-wall, -wall, -0.1, width + wall, depth + wall, 0.0), (-wall, -wall, 0.0, 0.0, depth + wall, height),
-            (width, -wall, 0.0, width + wall, depth + wall, height), (0.0, -wall, 0.0, width, 0.0, height),
-            (0.0, depth, 0.0, width, depth + wall, height), *inside]
+    return [
+        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
+        (-wall, -wall, 0.0, 0.0, depth + wall, height),
+        (width, -wall, 0.0, width + wall, depth + wall, height),
+        (0.0, -wall, 0.0, width, 0.0, height),
+        (0.0, depth, 0.0, width, depth + wall, height),
+        *inside,
+    ]
 
 
 # ------------------------------------------------------------------ metrics as pure functions
@@ -58,8 +78,18 @@ def test_the_task_accumulates_displacements_and_forces_into_the_metrics():
     task.begin(1.0, 1.0, 0, objects=3)
     script = [(0.95, 0.05, 0.0, 0.0), (0.90, 0.05, 0.2055, 4.0), (0.85, 0.05, 0.1, 6.0), (0.15, 0.0, 0.0, 0.0)]
     for k, (geodesic, travelled, displacement, force) in enumerate(script):
-        task.step(StepFacts(k == 3, False, False, geodesic, geodesic, travelled, object_displacement=displacement,
-                            contact_force=force))
+        task.step(
+            StepFacts(
+                k == 3,
+                False,
+                False,
+                geodesic,
+                geodesic,
+                travelled,
+                object_displacement=displacement,
+                contact_force=force,
+            )
+        )
     metrics = task.metrics()
     kinematic = 2.4 * 0.15 / (2.4 * 0.15 + 0.3055)
     dynamic = 4 * 2.4 * G / (4 * 2.4 * G + 10.0)
@@ -74,7 +104,10 @@ def test_the_task_accumulates_displacements_and_forces_into_the_metrics():
 
 
 def test_a_heavier_robot_is_disturbed_less_by_the_same_push():
-    light, heavy = InteractiveNavTask(TaskSettings(), RobotSpec(mass=1.0)), InteractiveNavTask(TaskSettings(), RobotSpec(mass=10.0))
+    light, heavy = (
+        InteractiveNavTask(TaskSettings(), RobotSpec(mass=1.0)),
+        InteractiveNavTask(TaskSettings(), RobotSpec(mass=10.0)),
+    )
     for task in (light, heavy):
         task.begin(1.0, 1.0, 0)
         task.step(StepFacts(True, False, False, 1.0, 1.0, 0.5, object_displacement=0.2, contact_force=5.0))
@@ -85,8 +118,11 @@ def test_a_heavier_robot_is_disturbed_less_by_the_same_push():
 def test_settings_list_the_valid_objects_and_keys():
     with pytest.raises(InteractiveError, match="valid: master_chef_can, cracker_box"):
         InteractiveSettings(objects=("cracker_box", "teapot"))
-    with pytest.raises(InteractiveError, match=r"InteractiveSettings: unknown key\(s\) \['spacng'\]; "
-                                               r"valid keys: .*'spacing', 'jitter'"):
+    with pytest.raises(
+        InteractiveError,
+        match=r"InteractiveSettings: unknown key\(s\) \['spacng'\]; "
+        r"valid keys: .*'spacing', 'jitter'",
+    ):
         InteractiveSettings.from_dict({"spacng": 0.5})
     with pytest.raises(InteractiveError, match="substeps"):
         InteractiveSettings(substeps=0)
@@ -104,20 +140,34 @@ def test_points_along_a_polyline_at_given_arc_lengths():
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     folder = tmp_path_factory.mktemp("interactive")
-    return {"corridor": write_boxes(folder / "corridor.ply", room(8.0, 1.2)),
-            "hall": write_boxes(folder / "hall.ply", room(6.0, 4.0, inside=[(2.5, 1.6, 0.0, 3.5, 2.4, 0.7)])),
-            "folder": folder}
+    return {
+        "corridor": write_boxes(folder / "corridor.ply", room(8.0, 1.2)),
+        "hall": write_boxes(folder / "hall.ply", room(6.0, 4.0, inside=[(2.5, 1.6, 0.0, 3.5, 2.4, 0.7)])),
+        "folder": folder,
+    }
 
 
 def config(scenes, name="corridor", **interactive) -> NavEnvConfig:
-    return NavEnvConfig(scenes=(scenes[name],), navmesh_dir=str(scenes["folder"] / "navmeshes"), depth=DEPTH,
-                        scene_up="z", episode_settings=EpisodeSettings(ratio_threshold=1.0), task="interactivenav",
-                        interactive=InteractiveSettings(**interactive))
+    return NavEnvConfig(
+        scenes=(scenes[name],),
+        navmesh_dir=str(scenes["folder"] / "navmeshes"),
+        depth=DEPTH,
+        scene_up="z",
+        episode_settings=EpisodeSettings(ratio_threshold=1.0),
+        task="interactivenav",
+        interactive=InteractiveSettings(**interactive),
+    )
 
 
 def corridor_episode(start_x, goal_x, y=0.6) -> PointNavEpisode:
-    return PointNavEpisode("push", "corridor.ply", np.array([start_x, y, 0.0]), 0.0, np.array([goal_x, y, 0.0]),
-                           geodesic_distance=abs(goal_x - start_x))
+    return PointNavEpisode(
+        "push",
+        "corridor.ply",
+        np.array([start_x, y, 0.0]),
+        0.0,
+        np.array([goal_x, y, 0.0]),
+        geodesic_distance=abs(goal_x - start_x),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -134,8 +184,20 @@ def test_placement_counts_keeps_navigable_objects_within_the_jitter_and_replays(
     island = navmesh.island_of(episode.start_position)
     settings = InteractiveSettings()
     start_xy = episode.start_position[:2]
-    runs = [place_objects(navmesh, episode.start_position, episode.goal_position, island, 7.3,
-                          np.random.default_rng(seed), settings, start_xy, 0.18) for seed in (5, 5, 6)]
+    runs = [
+        place_objects(
+            navmesh,
+            episode.start_position,
+            episode.goal_position,
+            island,
+            7.3,
+            np.random.default_rng(seed),
+            settings,
+            start_xy,
+            0.18,
+        )
+        for seed in (5, 5, 6)
+    ]
     placement = runs[0]
     assert placement.candidates == int(7.3 / 0.5) == 14
     assert placement.candidates == len(placement.kinds) + placement.off_navmesh + placement.overlapping
@@ -172,8 +234,13 @@ def test_an_upright_box_is_drawn_exactly_and_a_fallen_can_as_its_bounding_box():
     yaw = 0.4
     upright = [0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)]
     lying = [0.0, math.sin(math.pi / 4), 0.0, math.cos(math.pi / 4)]  # 90 degrees about y: axis along x
-    actors = object_actors([False, True], [[0.08, 0.03, 0.105], [0.033, 0.033, 0.0505]],
-                           [[1.0, 2.0, 0.105], [3.0, 0.0, 0.033]], [upright, lying], [0.5, 0.0])
+    actors = object_actors(
+        [False, True],
+        [[0.08, 0.03, 0.105], [0.033, 0.033, 0.0505]],
+        [[1.0, 2.0, 0.105], [3.0, 0.0, 0.033]],
+        [upright, lying],
+        [0.5, 0.0],
+    )
     assert actors.cylinder_count == 0 and actors.box_count == 2
     assert actors.box_center[0] == pytest.approx([1.0, 2.0, 0.605])
     assert actors.box_half_extents[0] == pytest.approx([0.08, 0.03, 0.105])

@@ -1,5 +1,6 @@
 """policies.envs.NavEnv on tiny hand-built scenes: observations, the paper's reward on scripted moves,
 episode ends, determinism, egomotion, pedestrians, episode sources, scene switching and bad input."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -10,8 +11,8 @@ import numpy as np
 import pytest
 
 from policies.envs import NavEnv, NavEnvConfig, NavEnvError
-from scenekit.render.depth import DepthSensorSettings
 from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, save_episodes
+from scenekit.render.depth import DepthSensorSettings
 from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
@@ -19,9 +20,14 @@ EASY = EpisodeSettings(ratio_threshold=1.0)  # keep straight episodes too: tiny 
 
 
 def room(width, depth, inside=(), x=0.0, wall=0.1, height=2.5):
-    return [(x - wall, -wall, -0.1, x + width + wall, depth + wall, 0.0),
-            (x - wall, -wall, 0.0, x, depth + wall, height), (x + width, -wall, 0.0, x + width + wall, depth + wall, height),
-            (x, -wall, 0.0, x + width, 0.0, height), (x, depth, 0.0, x + width, depth + wall, height), *inside]
+    return [
+        (x - wall, -wall, -0.1, x + width + wall, depth + wall, 0.0),
+        (x - wall, -wall, 0.0, x, depth + wall, height),
+        (x + width, -wall, 0.0, x + width + wall, depth + wall, height),
+        (x, -wall, 0.0, x + width, 0.0, height),
+        (x, depth, 0.0, x + width, depth + wall, height),
+        *inside,
+    ]
 
 
 @pytest.fixture(scope="module")
@@ -37,14 +43,25 @@ def scenes(tmp_path_factory):
 
 
 def config(scenes, names=("corridor",), **changes) -> NavEnvConfig:
-    base = NavEnvConfig(scenes=tuple(scenes[n] for n in names), navmesh_dir=str(scenes["folder"] / "navmeshes"),
-                        depth=DEPTH, scene_up="z", episode_settings=EASY)
+    base = NavEnvConfig(
+        scenes=tuple(scenes[n] for n in names),
+        navmesh_dir=str(scenes["folder"] / "navmeshes"),
+        depth=DEPTH,
+        scene_up="z",
+        episode_settings=EASY,
+    )
     return dataclasses.replace(base, **changes)
 
 
 def corridor_episode(start_x, goal_x, yaw=0.0, y=0.6, episode_id="scripted") -> PointNavEpisode:
-    return PointNavEpisode(episode_id, "corridor.ply", np.array([start_x, y, 0.0]), yaw, np.array([goal_x, y, 0.0]),
-                           geodesic_distance=abs(goal_x - start_x))
+    return PointNavEpisode(
+        episode_id,
+        "corridor.ply",
+        np.array([start_x, y, 0.0]),
+        yaw,
+        np.array([goal_x, y, 0.0]),
+        geodesic_distance=abs(goal_x - start_x),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -188,8 +205,10 @@ def test_the_same_seed_replays_the_same_episode_bit_for_bit(scenes):
     (_, f0, r0, c0), *others = runs
     for _, frames, rewards, crowd in others:
         assert len(frames) == len(f0) and rewards == r0
-        assert all(np.array_equal(a["depth"], b["depth"]) and np.array_equal(a["state"], b["state"])
-                   for a, b in zip(frames, f0))
+        assert all(
+            np.array_equal(a["depth"], b["depth"]) and np.array_equal(a["state"], b["state"])
+            for a, b in zip(frames, f0)
+        )
         assert all(np.array_equal(a, b) for a, b in zip(crowd, c0))
     assert len(r0) >= 10
     other = NavEnv(cfg)
@@ -285,8 +304,8 @@ def test_the_pedestrian_count_can_change_between_episodes(scenes):
 
 # ------------------------------------------------------------------ episode sources and scenes
 def test_episodes_from_a_json_gz_file(scenes, tmp_path):
-    from scenekit.navmesh.cache import ensure_navmesh
     from scenekit.navmesh import NavMeshSettings
+    from scenekit.navmesh.cache import ensure_navmesh
 
     _, navmesh = ensure_navmesh(scenes["room"], NavMeshSettings(), scenes["folder"] / "navmeshes", up="z")
     episodes = generate_episodes(navmesh, "room.ply", 5, np.random.default_rng(0), EASY)

@@ -1,18 +1,43 @@
 """policies.envs.tasks: the paper's reward, success and episode ends, and the episode metrics, on scripted facts."""
+
 from __future__ import annotations
 
 import math
 
 import pytest
 
-from policies.envs.tasks import (TASKS, NavTask, PointNavTask, SocialNavTask, StepFacts, TaskError, TaskSettings,
-                                 make_task)
+from policies.envs.tasks import (
+    TASKS,
+    NavTask,
+    PointNavTask,
+    SocialNavTask,
+    StepFacts,
+    TaskError,
+    TaskSettings,
+    make_task,
+)
 
 
-def facts(geodesic, euclidean=None, stopped=False, backward=False, collided=False, travelled=0.05,
-          pedestrian_collided=False, pedestrian_distance=math.inf):
-    return StepFacts(stopped, backward, collided, geodesic, geodesic if euclidean is None else euclidean,
-                     travelled, pedestrian_collided, pedestrian_distance)
+def facts(
+    geodesic,
+    euclidean=None,
+    stopped=False,
+    backward=False,
+    collided=False,
+    travelled=0.05,
+    pedestrian_collided=False,
+    pedestrian_distance=math.inf,
+):
+    return StepFacts(
+        stopped,
+        backward,
+        collided,
+        geodesic,
+        geodesic if euclidean is None else euclidean,
+        travelled,
+        pedestrian_collided,
+        pedestrian_distance,
+    )
 
 
 def started(task_cls=PointNavTask, geodesic=3.0, pedestrians=0, settings=TaskSettings()):
@@ -132,8 +157,17 @@ def test_pedestrian_metrics_appear_only_with_pedestrians():
     task = started(pedestrians=0)
     task.step(facts(3.0, stopped=True, travelled=0.0))
     assert "psc" not in task.metrics()
-    assert set(task.metrics()) == {"success", "spl", "distance_to_goal", "path_length", "geodesic_distance",
-                                   "collisions", "steps", "timeout", "stopped_far"}
+    assert set(task.metrics()) == {
+        "success",
+        "spl",
+        "distance_to_goal",
+        "path_length",
+        "geodesic_distance",
+        "collisions",
+        "steps",
+        "timeout",
+        "stopped_far",
+    }
 
 
 def test_a_step_after_the_end_is_refused():
@@ -159,7 +193,10 @@ def test_task_settings_are_checked():
         TaskSettings(success_radius=0.0)
     with pytest.raises(TaskError, match="max_steps"):
         TaskSettings(max_steps=0)
-    with pytest.raises(TaskError, match=r"TaskSettings: unknown key\(s\) \['succes_radius'\]; "
-                                        r"valid keys: \['success_radius'"):
+    with pytest.raises(
+        TaskError,
+        match=r"TaskSettings: unknown key\(s\) \['succes_radius'\]; "
+        r"valid keys: \['success_radius'",
+    ):
         TaskSettings.from_dict({"succes_radius": 0.2})
     assert TaskSettings.from_dict({"max_steps": 10}).max_steps == 10

@@ -1,4 +1,5 @@
 """policies.envs.vec_env: VecNavEnv over worker processes with a numpy dummy env (and the real NavEnv)."""
+
 from __future__ import annotations
 
 import os
@@ -29,8 +30,9 @@ class DummyEnv:
     {"success": 1 if terminated else 0, "length": steps}.
     """
 
-    def __init__(self, index: int, failure: str = "", fail_env: int = -1, fail_step: int = 2,
-                 horizon: int = 0, size: int = SIZE) -> None:  # fmt: skip
+    def __init__(
+        self, index: int, failure: str = "", fail_env: int = -1, fail_step: int = 2, horizon: int = 0, size: int = SIZE
+    ) -> None:
         if failure == "make_env" and index == fail_env:
             raise RuntimeError(f"cannot build env {index}")
         if failure == "hang_make_env" and index == fail_env:
@@ -230,8 +232,10 @@ def test_same_seed_gives_bit_identical_rollouts_for_any_number_of_workers():
 
 
 def test_different_seeds_and_envs_get_different_episodes():
-    with VecNavEnv(DummyFactory(), num_envs=2, num_workers=0, seed=1) as one, \
-         VecNavEnv(DummyFactory(), num_envs=2, num_workers=0, seed=2) as two:  # fmt: skip
+    with (
+        VecNavEnv(DummyFactory(), num_envs=2, num_workers=0, seed=1) as one,
+        VecNavEnv(DummyFactory(), num_envs=2, num_workers=0, seed=2) as two,
+    ):
         a, b = one.get_observations()["depth"], two.get_observations()["depth"]
         assert not torch.equal(a, b) and not torch.equal(a[0], a[1])
     assert len({episode_seed(0, env, episode) for env in range(4) for episode in range(4)}) == 16
@@ -363,11 +367,16 @@ def test_ppo_training_runs_on_worker_envs_and_logs_the_episode_metrics(tmp_path)
     from policies.config import TrainConfig
     from policies.train import train
 
-    cfg = TrainConfig.from_dict({
-        "total_steps": 4 * 8, "num_envs": 4, "out_dir": str(tmp_path / "run"), "log_interval": 0,
-        "ppo": {"num_steps_per_env": 8},
-        "model": {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16},
-    })  # fmt: skip
+    cfg = TrainConfig.from_dict(
+        {
+            "total_steps": 4 * 8,
+            "num_envs": 4,
+            "out_dir": str(tmp_path / "run"),
+            "log_interval": 0,
+            "ppo": {"num_steps_per_env": 8},
+            "model": {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16},
+        }
+    )
     stats = []
 
     class Recorder:
@@ -406,21 +415,31 @@ def room_config(tmp_path_factory):
     import trimesh
 
     from policies.envs.nav_env import NavEnvConfig
-    from scenekit.render.depth import DepthSensorSettings
     from scenekit.episodes import EpisodeSettings
+    from scenekit.render.depth import DepthSensorSettings
 
     folder = tmp_path_factory.mktemp("room")
-    boxes = [(-0.1, -0.1, -0.1, 5.1, 4.1, 0.0), (-0.1, -0.1, 0.0, 0.0, 4.1, 2.5), (5.0, -0.1, 0.0, 5.1, 4.1, 2.5),
-             (0.0, -0.1, 0.0, 5.0, 0.0, 2.5), (0.0, 4.0, 0.0, 5.0, 4.1, 2.5), (2.0, 1.5, 0.0, 2.8, 2.3, 0.7)]
+    boxes = [
+        (-0.1, -0.1, -0.1, 5.1, 4.1, 0.0),
+        (-0.1, -0.1, 0.0, 0.0, 4.1, 2.5),
+        (5.0, -0.1, 0.0, 5.1, 4.1, 2.5),
+        (0.0, -0.1, 0.0, 5.0, 0.0, 2.5),
+        (0.0, 4.0, 0.0, 5.0, 4.1, 2.5),
+        (2.0, 1.5, 0.0, 2.8, 2.3, 0.7),
+    ]
     meshes = []
     for x0, y0, z0, x1, y1, z1 in boxes:
         box = trimesh.creation.box(extents=[x1 - x0, y1 - y0, z1 - z0])
         box.apply_translation([(x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2])
         meshes.append(box)
     trimesh.util.concatenate(meshes).export(folder / "room.ply")
-    return NavEnvConfig(scenes=(str(folder / "room.ply"),), navmesh_dir=str(folder / "navmeshes"), scene_up="z",
-                        depth=DepthSensorSettings(width=32, height=32, num_threads=1),
-                        episode_settings=EpisodeSettings(ratio_threshold=1.0))  # fmt: skip
+    return NavEnvConfig(
+        scenes=(str(folder / "room.ply"),),
+        navmesh_dir=str(folder / "navmeshes"),
+        scene_up="z",
+        depth=DepthSensorSettings(width=32, height=32, num_threads=1),
+        episode_settings=EpisodeSettings(ratio_threshold=1.0),
+    )
 
 
 @pytest.mark.slow

@@ -1,4 +1,5 @@
 """policies.envs.world: the coarse collision proxy and the agent's sliding motion in hand-built rooms."""
+
 from __future__ import annotations
 
 import math
@@ -7,8 +8,17 @@ import numpy as np
 import pytest
 import trimesh
 
-from policies.envs.world import (CollisionProxy, CollisionProxyError, World, WorldError, WorldSettings, build_collision_proxy,
-                                 island_floor, merge_rectangles, obstacle_cells)
+from policies.envs.world import (
+    CollisionProxy,
+    CollisionProxyError,
+    World,
+    WorldError,
+    WorldSettings,
+    build_collision_proxy,
+    island_floor,
+    merge_rectangles,
+    obstacle_cells,
+)
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
 
@@ -28,9 +38,14 @@ def boxes_scene(boxes, name="room") -> Scene:
 
 def room(width=4.0, depth=3.0, inside=(), wall=0.1, height=2.5):
     """Boxes of a closed room [0, width] x [0, depth] (floor slab top at z = 0) plus ``inside`` boxes."""
-    return [(-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-            (-wall, -wall, 0.0, 0.0, depth + wall, height), (width, -wall, 0.0, width + wall, depth + wall, height),
-            (0.0, -wall, 0.0, width, 0.0, height), (0.0, depth, 0.0, width, depth + wall, height), *inside]
+    return [
+        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
+        (-wall, -wall, 0.0, 0.0, depth + wall, height),
+        (width, -wall, 0.0, width + wall, depth + wall, height),
+        (0.0, -wall, 0.0, width, 0.0, height),
+        (0.0, depth, 0.0, width, depth + wall, height),
+        *inside,
+    ]
 
 
 TABLE = (1.6, 1.2, 0.0, 2.2, 1.8, 0.5)  # furniture in the agent's band
@@ -285,11 +300,20 @@ def test_project_finds_the_closest_island_point_on_a_cell_staircase():
     from scipy import ndimage
 
     mask = np.zeros((6, 8), dtype=bool)
-    mask[:3, :] = True          # rows 0-2 run the full width
-    mask[3, :4] = True          # row 3 stops at column 3: a step of the staircase
+    mask[:3, :] = True  # rows 0-2 run the full width
+    mask[3, :4] = True  # row 3 stops at column 3: a step of the staircase
     _, (nj, ni) = ndimage.distance_transform_edt(~mask, return_indices=True)
-    proxy = CollisionProxy("stairs", 0, np.zeros(2), 0.05, mask, np.zeros(mask.shape), np.stack([nj, ni]).astype(np.int32),
-                           np.zeros((0, 4)), {})
+    proxy = CollisionProxy(
+        "stairs",
+        0,
+        np.zeros(2),
+        0.05,
+        mask,
+        np.zeros(mask.shape),
+        np.stack([nj, ni]).astype(np.int32),
+        np.zeros((0, 4)),
+        {},
+    )
     # a point in row 3 just past the step (column 4), 3 mm above row 2's top edge
     x, y = 4 * 0.05 + 0.046, 3 * 0.05 + 0.003
     assert not proxy.on_island(x, y)

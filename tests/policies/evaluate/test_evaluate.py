@@ -1,4 +1,5 @@
 """policies.evaluate / eval_run / report / train_run extensions: metrics, selection, reports, curricula, logs."""
+
 import csv
 import json
 import math
@@ -9,31 +10,53 @@ import pytest
 import yaml
 
 from augment import parse_stack
-from policies.evaluate import PolicySpec, evaluate, select_checkpoint, summarize
+from policies.config import RunConfig, merge, preset_defaults
 from policies.envs.fake import FakeNavVecEnv
-from policies.evaluate.report import (PROGRESS_COLUMNS, metrics_table, plot_learning_curve, read_progress,
-                             write_comparison_report)
-from policies.config import RunConfig, preset_defaults, merge
 from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes
 from policies.errors import ConfigError
-from policies.train import (IterationStats, PedestrianCurriculum, PhaseThreads, ProgressLog, TimeLimit,
-                            TimeLimitReached, latest_checkpoint, run_training)
+from policies.evaluate import PolicySpec, evaluate, select_checkpoint, summarize
+from policies.evaluate.report import (
+    metrics_table,
+    plot_learning_curve,
+    read_progress,
+    write_comparison_report,
+)
+from policies.train import (
+    IterationStats,
+    PedestrianCurriculum,
+    PhaseThreads,
+    ProgressLog,
+    TimeLimit,
+    TimeLimitReached,
+    latest_checkpoint,
+    run_training,
+)
+from policies.train.callbacks import PROGRESS_COLUMNS
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 
 
 def stats(iteration, env_steps=0, success=None):
-    return IterationStats(iteration=iteration, total_iterations=10, env_steps=env_steps, steps_per_second=100.0,
-                          collect_seconds=1.0, update_seconds=0.5, losses={"value": 0.1, "surrogate": 0.0,
-                          "entropy": 2.8}, mean_return=None if success is None else 1.0,
-                          episode={} if success is None else {"success": success, "spl": success / 2})
+    return IterationStats(
+        iteration=iteration,
+        total_iterations=10,
+        env_steps=env_steps,
+        steps_per_second=100.0,
+        collect_seconds=1.0,
+        update_seconds=0.5,
+        losses={"value": 0.1, "surrogate": 0.0, "entropy": 2.8},
+        mean_return=None if success is None else 1.0,
+        episode={} if success is None else {"success": success, "spl": success / 2},
+    )
 
 
 # ----- metrics and selection -----
 def test_summary_is_mean_and_std_over_the_episodes_reporting_each_metric():
-    records = [{"index": 0, "termination": "success", "success": 1.0, "spl": 0.5, "psc": 0.9},
-               {"index": 1, "termination": "timeout", "success": 0.0, "spl": 0.0},
-               {"index": 2, "termination": "timeout", "success": 0.0, "spl": 0.25, "agent_xy": [[0, 0]]}]
+    records = [
+        {"index": 0, "termination": "success", "success": 1.0, "spl": 0.5, "psc": 0.9},
+        {"index": 1, "termination": "timeout", "success": 0.0, "spl": 0.0},
+        {"index": 2, "termination": "timeout", "success": 0.0, "spl": 0.25, "agent_xy": [[0, 0]]},
+    ]
     summary = summarize(records)
     assert summary["episodes"] == 3
     assert summary["metrics"]["success"] == {"mean": pytest.approx(1 / 3), "std": pytest.approx(np.std([1, 0, 0]))}
@@ -128,11 +151,24 @@ def test_phase_threads_collect_with_few_threads_and_update_with_all(monkeypatch)
 
 # ----- run config -----
 def tiny_run(tmp_path, **train):
-    data = merge(preset_defaults("cpu"), {"depth_size": 40, "workers": 0, "data_dir": str(tmp_path / "data"),
-                                          "augment": "cutout",
-                                          "train": {"total_steps": 2 * 2 * 8, "num_envs": 2, "checkpoint_every": 1,
-                                                    "out_dir": str(tmp_path / "run"), "ppo": {"num_steps_per_env": 8},
-                                                    "model": TINY_MODEL, **train}})  # fmt: skip
+    data = merge(
+        preset_defaults("cpu"),
+        {
+            "depth_size": 40,
+            "workers": 0,
+            "data_dir": str(tmp_path / "data"),
+            "augment": "cutout",
+            "train": {
+                "total_steps": 2 * 2 * 8,
+                "num_envs": 2,
+                "checkpoint_every": 1,
+                "out_dir": str(tmp_path / "run"),
+                "ppo": {"num_steps_per_env": 8},
+                "model": TINY_MODEL,
+                **train,
+            },
+        },
+    )
     return RunConfig.from_dict(data)
 
 
@@ -144,8 +180,12 @@ def test_config_yaml_holds_the_whole_run_and_reads_back(tmp_path):
     config = tiny_run(tmp_path)
     run_training(config, make_env=fake_env, progress=False, command="policies train ...")
     saved = yaml.safe_load((tmp_path / "run" / "config.yaml").read_text())
-    assert (saved["task"], saved["scenes"], saved["split"], saved["augment"]) == ("pointnav", "procgen-mini", "train",
-                                                                                "cutout")  # fmt: skip
+    assert (saved["task"], saved["scenes"], saved["split"], saved["augment"]) == (
+        "pointnav",
+        "procgen-mini",
+        "train",
+        "cutout",
+    )
     assert saved["train"]["seed"] == 0 and saved["train"]["model"]["encoder"] == "nature_cnn"
     assert saved["resolved"]["scenes"]["scene_ids"] == ["apt_000", "apt_001", "apt_002", "apt_003"]
     assert saved["resolved"]["command"] == "policies train ..."
@@ -162,12 +202,17 @@ def test_a_time_budget_stops_training_right_after_a_checkpoint(tmp_path):
     assert read_progress(tmp_path / "run")["iteration"].tolist() == [1, 2]
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"task": "flynav"}, "valid tasks"), ({"preset": "gpu"}, "valid presets"), ({"depth_size": 8}, "depth_size"),
-    ({"augment": "blur"}, "not an operator"),
-    ({"bogus": 1}, r"RunConfig: unknown key\(s\) \['bogus'\]; valid keys: \['train', 'task', .*'resolved'\]"),
-    ({"depth_size": 38, "augment": "crop"}, "the encoder would see 35x35 frames"),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"task": "flynav"}, "valid tasks"),
+        ({"preset": "gpu"}, "valid presets"),
+        ({"depth_size": 8}, "depth_size"),
+        ({"augment": "blur"}, "not an operator"),
+        ({"bogus": 1}, r"RunConfig: unknown key\(s\) \['bogus'\]; valid keys: \['train', 'task', .*'resolved'\]"),
+        ({"depth_size": 38, "augment": "crop"}, "the encoder would see 35x35 frames"),
+    ],
+)
 def test_bad_run_config_values_fail_naming_the_field(tmp_path, change, message):
     data = tiny_run(tmp_path).to_dict()
     data.update(change)
@@ -177,8 +222,9 @@ def test_bad_run_config_values_fail_naming_the_field(tmp_path, change, message):
 
 # ----- reports -----
 def test_metric_table_has_one_row_per_policy_and_known_metrics_first():
-    table = metrics_table({"agent": result(0.5, 0.25)["metrics"], "random": result(0.0, 0.0)["metrics"]},
-                          {"agent": 10, "random": 10})
+    table = metrics_table(
+        {"agent": result(0.5, 0.25)["metrics"], "random": result(0.0, 0.0)["metrics"]}, {"agent": 10, "random": 10}
+    )
     lines = table.strip().splitlines()
     assert lines[0] == "|  | Episodes | Success | SPL |"
     assert lines[2] == "| agent | 10 | 0.500 ± 0.000 | 0.250 ± 0.000 |"
@@ -208,8 +254,13 @@ def test_learning_curve_from_progress_csv_and_from_tensorboard(tmp_path):
 def test_comparison_report_holds_the_table_and_relative_images(tmp_path):
     (tmp_path / "curve.png").write_bytes(b"png")
     summary = {**result(0.3, 0.2), "episodes": 5}
-    path = write_comparison_report(tmp_path / "report.md", "Demo", ["intro line"],
-                                   {"trained": summary, "random": summary}, {"Learning curve": tmp_path / "curve.png"})
+    path = write_comparison_report(
+        tmp_path / "report.md",
+        "Demo",
+        ["intro line"],
+        {"trained": summary, "random": summary},
+        {"Learning curve": tmp_path / "curve.png"},
+    )
     text = path.read_text()
     assert "# Demo" in text and "intro line" in text and "| trained | 5 | 0.300 ± 0.000 |" in text
     assert "![Learning curve](curve.png)" in text

@@ -1,4 +1,5 @@
 """policies.episode_plot: the top-down episode PNG and the depth GIF."""
+
 import numpy as np
 import pytest
 import trimesh
@@ -29,8 +30,16 @@ def test_the_png_has_its_size_and_red_pedestrians_right_of_the_blue_agent(room, 
     t = np.linspace(0, 1, 40)
     agent = np.stack([0.8 + 2.4 * t, 1.0 + 1.5 * t, np.zeros_like(t)], axis=1)  # left, lower half
     peds = np.stack([np.stack([5.0 + 2 * t, 1.0 + 0.5 * k + 0 * t], axis=1) for k in range(3)], axis=1)
-    out = plot_episode(room, agent, peds, goal_xy=agent[-1, :2], out_png=tmp_path / "a" / "episode.png",
-                       title="episode 0", size_px=(500, 400), legend=False)
+    out = plot_episode(
+        room,
+        agent,
+        peds,
+        goal_xy=agent[-1, :2],
+        out_png=tmp_path / "a" / "episode.png",
+        title="episode 0",
+        size_px=(500, 400),
+        legend=False,
+    )
     image = np.asarray(Image.open(out).convert("RGB"))
     assert image.shape == (400, 500, 3)
     red, blue = colored(image, "red"), colored(image, "blue")

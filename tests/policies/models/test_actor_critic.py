@@ -1,15 +1,16 @@
 """policies.models / policies.resnet: shapes, shared heads, padded updates, augmentation, export."""
+
 import pytest
 import torch
+from rsl_rl.utils import split_and_pad_trajectories
 from torch import nn
 
 from augment import Crop
+from policies.config import ModelConfig
 from policies.envs.fake import FakeNavVecEnv
+from policies.errors import ConfigError
 from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError, SharedCritic, export_policy, native_bf16
 from policies.models.encoders import BasicBlock, ResNetEncoder
-from policies.config import ModelConfig
-from policies.errors import ConfigError
-from rsl_rl.utils import split_and_pad_trajectories
 
 GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
 SMALL = {"encoder_width": 8, "visual_features": 16, "state_features": 8, "rnn_hidden_dim": 16}
@@ -32,9 +33,7 @@ def count_encoder_frames(model):
     return frames
 
 
-@pytest.mark.parametrize(
-    "preset, hidden, layers", [("cpu", 256, 1), ("paper", 512, 2)], ids=["cpu", "paper"]
-)
+@pytest.mark.parametrize("preset, hidden, layers", [("cpu", 256, 1), ("paper", 512, 2)], ids=["cpu", "paper"])
 def test_presets_give_actions_values_and_lstm_state_of_the_documented_shapes(preset, hidden, layers):
     model, env = make_model(preset, size=40)
     critic = SharedCritic(model)

@@ -1,4 +1,5 @@
 """policies.train: settings, rsl-rl wiring, the update loop, checkpoints, finite checks, gloo."""
+
 import math
 import os
 import socket
@@ -7,14 +8,22 @@ import time
 import pytest
 import torch
 import yaml
+from rsl_rl.utils import resolve_callable
 
 from augment import Crop
-from policies.envs.fake import FakeNavVecEnv
 from policies.config import ModelConfig, PPOConfig, TrainConfig
+from policies.envs.fake import FakeNavVecEnv
 from policies.errors import ConfigError
-from policies.train import (IterationStats, NavRunner, ProgressBar, TrainingError, build_runner, checkpoint_path,
-                            latest_checkpoint, train)
-from rsl_rl.utils import resolve_callable
+from policies.train import (
+    IterationStats,
+    NavRunner,
+    ProgressBar,
+    TrainingError,
+    build_runner,
+    checkpoint_path,
+    latest_checkpoint,
+    train,
+)
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 SIZE = 40
@@ -24,10 +33,17 @@ pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conft
 
 
 def tiny_config(tmp_path, updates=2, num_envs=4, steps=8, **overrides):
-    return TrainConfig.from_dict({
-        "total_steps": updates * num_envs * steps, "num_envs": num_envs, "out_dir": str(tmp_path / "run"),
-        "log_interval": 0, "ppo": {"num_steps_per_env": steps}, "model": TINY_MODEL, **overrides,
-    })  # fmt: skip
+    return TrainConfig.from_dict(
+        {
+            "total_steps": updates * num_envs * steps,
+            "num_envs": num_envs,
+            "out_dir": str(tmp_path / "run"),
+            "log_interval": 0,
+            "ppo": {"num_steps_per_env": steps},
+            "model": TINY_MODEL,
+            **overrides,
+        }
+    )
 
 
 def tiny_env(cfg, seed=0, **kwargs):
@@ -59,11 +75,15 @@ def test_defaults_are_the_dd_ppo_and_paper_settings():
     assert ModelConfig(preset="cpu", rnn_hidden_dim=128).rnn_hidden_dim == 128
 
 
-@pytest.mark.parametrize("data, where, valid", [
-    ({"totl_steps": 5}, "TrainConfig: unknown key(s) ['totl_steps']", "'total_steps'"),
-    ({"ppo": {"clip": 0.1}}, "TrainConfig.ppo: unknown key(s) ['clip']", "'clip_param'"),
-    ({"model": {"layers": 3}}, "TrainConfig.model: unknown key(s) ['layers']", "'rnn_num_layers'"),
-], ids=["top", "ppo", "model"])  # fmt: skip
+@pytest.mark.parametrize(
+    "data, where, valid",
+    [
+        ({"totl_steps": 5}, "TrainConfig: unknown key(s) ['totl_steps']", "'total_steps'"),
+        ({"ppo": {"clip": 0.1}}, "TrainConfig.ppo: unknown key(s) ['clip']", "'clip_param'"),
+        ({"model": {"layers": 3}}, "TrainConfig.model: unknown key(s) ['layers']", "'rnn_num_layers'"),
+    ],
+    ids=["top", "ppo", "model"],
+)
 def test_unknown_keys_fail_listing_the_valid_ones(data, where, valid):
     with pytest.raises(ConfigError) as error:
         TrainConfig.from_dict(data)
@@ -71,16 +91,20 @@ def test_unknown_keys_fail_listing_the_valid_ones(data, where, valid):
     assert "valid keys: [" in str(error.value) and valid in str(error.value).split("valid keys")[1]
 
 
-@pytest.mark.parametrize("data, message", [
-    ({"model": {"preset": "gpu"}}, "expected one of ['cpu', 'paper']"),
-    ({"model": {"encoder": "vgg"}}, "expected one of ['resnet18', 'nature_cnn']"),
-    ({"ppo": {"learning_rate": "2.5e-4"}}, "PPOConfig.learning_rate: expected float, got '2.5e-4'"),
-    ({"ppo": {"clip_param": 1.5}}, "PPOConfig.clip_param: expected a number in (0, 1)"),
-    ({"num_envs": 6, "ppo": {"num_mini_batches": 4}}, "a multiple of ppo.num_mini_batches (4)"),
-    ({"num_envs": True}, "TrainConfig.num_envs: expected int, got True"),
-    ({"device": "gpu"}, "'cpu', 'cuda' or 'cuda:N'"),
-    ({"ppo": [1, 2]}, "TrainConfig.ppo: expected a mapping"),
-], ids=["preset", "encoder", "string-number", "range", "minibatches", "bool-for-int", "device", "not-mapping"])  # fmt: skip
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"model": {"preset": "gpu"}}, "expected one of ['cpu', 'paper']"),
+        ({"model": {"encoder": "vgg"}}, "expected one of ['resnet18', 'nature_cnn']"),
+        ({"ppo": {"learning_rate": "2.5e-4"}}, "PPOConfig.learning_rate: expected float, got '2.5e-4'"),
+        ({"ppo": {"clip_param": 1.5}}, "PPOConfig.clip_param: expected a number in (0, 1)"),
+        ({"num_envs": 6, "ppo": {"num_mini_batches": 4}}, "a multiple of ppo.num_mini_batches (4)"),
+        ({"num_envs": True}, "TrainConfig.num_envs: expected int, got True"),
+        ({"device": "gpu"}, "'cpu', 'cuda' or 'cuda:N'"),
+        ({"ppo": [1, 2]}, "TrainConfig.ppo: expected a mapping"),
+    ],
+    ids=["preset", "encoder", "string-number", "range", "minibatches", "bool-for-int", "device", "not-mapping"],
+)
 def test_bad_values_fail_naming_field_value_and_expectation(data, message):
     with pytest.raises(ConfigError) as error:
         TrainConfig.from_dict(data)
@@ -303,16 +327,25 @@ def test_progress_bar_follows_env_steps(tmp_path):
 
 # ----- distributed (gloo) -----
 def _gloo_worker(rank, world_size, port, out_dir, result_dir):
-    os.environ.update(WORLD_SIZE=str(world_size), RANK=str(rank), LOCAL_RANK=str(rank),
-                      MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))  # fmt: skip
+    os.environ.update(
+        WORLD_SIZE=str(world_size), RANK=str(rank), LOCAL_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port)
+    )
     torch.set_num_threads(1)
-    cfg = TrainConfig.from_dict({
-        "total_steps": 2 * 4 * 8, "num_envs": 4, "out_dir": out_dir, "log_interval": 0,
-        "ppo": {"num_steps_per_env": 8}, "model": TINY_MODEL,
-    })  # fmt: skip
+    cfg = TrainConfig.from_dict(
+        {
+            "total_steps": 2 * 4 * 8,
+            "num_envs": 4,
+            "out_dir": out_dir,
+            "log_interval": 0,
+            "ppo": {"num_steps_per_env": 8},
+            "model": TINY_MODEL,
+        }
+    )
     runner = train(FakeNavVecEnv(4, SIZE, SIZE, max_episode_length=6, seed=10 + rank), cfg)
-    torch.save({"params": runner.alg.actor.state_dict(), "iterations": runner.current_learning_iteration},
-               os.path.join(result_dir, f"rank{rank}.pt"))  # fmt: skip
+    torch.save(
+        {"params": runner.alg.actor.state_dict(), "iterations": runner.current_learning_iteration},
+        os.path.join(result_dir, f"rank{rank}.pt"),
+    )
     torch.distributed.destroy_process_group()
 
 
@@ -334,7 +367,8 @@ def test_two_gloo_processes_keep_identical_parameters(tmp_path):
     assert ranks[0]["iterations"] == ranks[1]["iterations"] == 1  # 2 processes share total_steps
     for key, value in ranks[0]["params"].items():
         assert torch.equal(value, ranks[1]["params"][key]), key
-    initial = build_runner(FakeNavVecEnv(4, SIZE, SIZE), TrainConfig.from_dict(
-        {"num_envs": 4, "model": TINY_MODEL})).alg.actor.state_dict()  # fmt: skip
+    initial = build_runner(
+        FakeNavVecEnv(4, SIZE, SIZE), TrainConfig.from_dict({"num_envs": 4, "model": TINY_MODEL})
+    ).alg.actor.state_dict()
     assert any(not torch.equal(initial[k], v) for k, v in ranks[0]["params"].items())
     assert latest_checkpoint(tmp_path / "run").name == "model_0001.pt"

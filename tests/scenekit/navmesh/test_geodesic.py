@@ -5,13 +5,13 @@ agent center keeps ``agent_radius`` from every wall and floor edge, so a shortes
 path is straight except where it wraps a disc of that radius around an obstacle
 corner (the navmesh's cells are eroded by the same radius, rounded to cells).
 """
+
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from scenekit.navmesh import geodesic
-from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh
+from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh, geodesic
 from tests.meshes import box, quad, scene_of
 
 R = NavMeshSettings().agent_radius
@@ -37,7 +37,7 @@ def wrap(a, b, center, r, outside):
     sweep = ccw if passes else 2 * np.pi - ccw
     arc = sweep - np.arccos(min(r / da, 1.0)) - np.arccos(min(r / db, 1.0))
     assert arc >= 0, "the straight segment misses the disc; not a wrapping layout"
-    return np.sqrt(max(da ** 2 - r ** 2, 0)) + np.sqrt(max(db ** 2 - r ** 2, 0)) + r * arc
+    return np.sqrt(max(da**2 - r**2, 0)) + np.sqrt(max(db**2 - r**2, 0)) + r * arc
 
 
 def relative_error(got, want):
@@ -54,8 +54,9 @@ def assert_path_on_navmesh(mesh, path, spacing=0.01):
 @pytest.fixture(scope="module")
 def corridor():
     """A 10 x 1.5 m corridor between two walls."""
-    return build(quad(0, 0, 10, 1.5), box((0, -0.1, 0), (10, 0, 2.0)), box((0, 1.5, 0), (10, 1.6, 2.0)),
-                 name="corridor")
+    return build(
+        quad(0, 0, 10, 1.5), box((0, -0.1, 0), (10, 0, 2.0)), box((0, 1.5, 0), (10, 1.6, 2.0)), name="corridor"
+    )
 
 
 @pytest.fixture(scope="module")
@@ -105,8 +106,11 @@ def test_l_corridor_geodesic_wraps_the_inner_corner(l_corridor):
 def test_pillar_room_geodesic_goes_round_the_pillar(pillar_room):
     a, b = np.array([2.0, 5.0, 0.0]), np.array([8.0, 5.0, 0.0])
     top_left, top_right = np.array([4.0, 6.0]), np.array([6.0, 6.0])
-    want = (wrap(a, top_left + [0, R], top_left, R, outside=(-1, 1)) + 2.0
-            + wrap(top_right + [0, R], b, top_right, R, outside=(1, 1)))
+    want = (
+        wrap(a, top_left + [0, R], top_left, R, outside=(-1, 1))
+        + 2.0
+        + wrap(top_right + [0, R], b, top_right, R, outside=(1, 1))
+    )
     for got in (pillar_room.geodesic_distance(a, b), pillar_room.distance_field(b).distance(a)):
         assert relative_error(got, want) < TOLERANCE
 
@@ -235,8 +239,9 @@ def test_line_of_sight_is_blocked_by_walls_and_between_stacked_floors(wall_room)
         p, q = np.asarray(p, float), np.asarray(q, float)
         uv = (np.stack([p[:2], q[:2]]) - wall_room.origin) / cs
         cells = np.array([wall_room.locate(p), wall_room.locate(q)])
-        return geodesic.line_of_sight(finder.cell_index, finder.padded_links, finder.padded_z,
-                                      uv[:1], cells[:1], uv[1:], cells[1:])[0]
+        return geodesic.line_of_sight(
+            finder.cell_index, finder.padded_links, finder.padded_z, uv[:1], cells[:1], uv[1:], cells[1:]
+        )[0]
 
     assert clear([3, 3, 0], [3, 9, 0]) and clear([3, 9, 0], [7, 9, 0])
     assert not clear([3, 3, 0], [7, 3, 0])
@@ -245,8 +250,15 @@ def test_line_of_sight_is_blocked_by_walls_and_between_stacked_floors(wall_room)
     p, q = np.array([1.0, 1.0, 0.0]), np.array([3.0, 3.0, 3.0])
     uv = (np.stack([p[:2], q[:2]]) - stacked.origin) / stacked.cell_size
     f = stacked._finder
-    assert not geodesic.line_of_sight(f.cell_index, f.padded_links, f.padded_z, uv[:1],
-                                      np.array([stacked.locate(p)]), uv[1:], np.array([stacked.locate(q)]))[0]
+    assert not geodesic.line_of_sight(
+        f.cell_index,
+        f.padded_links,
+        f.padded_z,
+        uv[:1],
+        np.array([stacked.locate(p)]),
+        uv[1:],
+        np.array([stacked.locate(q)]),
+    )[0]
 
 
 # ------------------------------------------------------------ coarse graph
@@ -259,8 +271,11 @@ def door_room():
 def test_coarse_path_takes_the_shorter_side_of_an_off_center_pillar(pillar_room):
     a, b = np.array([2.0, 4.6, 0.0]), np.array([8.0, 4.6, 0.0])  # below the middle: under the pillar is shorter
     bottom_left, bottom_right = np.array([4.0, 4.0]), np.array([6.0, 4.0])
-    want = (wrap(a, bottom_left - [0, R], bottom_left, R, outside=(-1, -1)) + 2.0
-            + wrap(bottom_right - [0, R], b, bottom_right, R, outside=(1, -1)))
+    want = (
+        wrap(a, bottom_left - [0, R], bottom_left, R, outside=(-1, -1))
+        + 2.0
+        + wrap(bottom_right - [0, R], b, bottom_right, R, outside=(1, -1))
+    )
     path = pillar_room.shortest_path(a, b)
     t = np.linspace(0, 1, 50)[:, None, None]
     points = (path[:-1] * (1 - t) + path[1:] * t).reshape(-1, 3)
@@ -311,8 +326,15 @@ def test_coarse_graph_has_few_nodes_and_straight_symmetric_edges(wall_room):
     flat = np.hypot(*(finder.cell_uv[a] - finder.cell_uv[b]).T) * wall_room.cell_size
     assert np.allclose(np.asarray(graph[rows, cols]).ravel(), np.hypot(flat, finder.cell_z[a] - finder.cell_z[b]))
     pick = np.random.default_rng(0).choice(len(a), 2000, replace=False)
-    assert geodesic.line_of_sight(finder.cell_index, finder.padded_links, finder.padded_z, finder.cell_uv[a[pick]],
-                                  a[pick], finder.cell_uv[b[pick]], b[pick]).all()
+    assert geodesic.line_of_sight(
+        finder.cell_index,
+        finder.padded_links,
+        finder.padded_z,
+        finder.cell_uv[a[pick]],
+        a[pick],
+        finder.cell_uv[b[pick]],
+        b[pick],
+    ).all()
 
 
 def test_corner_cells_lie_at_the_convex_corners_of_obstacles(pillar_room):
@@ -331,15 +353,19 @@ def test_reach_follows_the_move_chain_of_every_move(wall_room):
     cells = rng.integers(len(wall_room.cell_z), size=3000)
     di, dj = rng.integers(-30, 31, size=3000), rng.integers(-30, 31, size=3000)
     got = geodesic.reach(finder.padded_links, cells, di, dj)
-    want = np.array([geodesic.follow_chain(finder.padded_links, cells[k:k + 1], geodesic.move_chain(int(di[k]), int(dj[k])))[0]
-                     for k in range(len(cells))])
+    want = np.array(
+        [
+            geodesic.follow_chain(finder.padded_links, cells[k : k + 1], geodesic.move_chain(int(di[k]), int(dj[k])))[0]
+            for k in range(len(cells))
+        ]
+    )
     assert np.array_equal(got, want)
     assert 0 < (got >= 0).mean() < 1  # some moves are blocked by the wall or the room's edge
     moves = [(1500, 1), (-3, 2), (0, 0), (7, 0), (0, -4)]  # 64-bit stepping past 1024 cells; no move
     far = geodesic.reach(finder.padded_links, cells[:5], *np.array(moves).T)
     assert far[0] == -1 and far[2] == cells[2]
     for k in (1, 3, 4):
-        assert far[k] == geodesic.follow_chain(finder.padded_links, cells[k:k + 1], geodesic.move_chain(*moves[k]))[0]
+        assert far[k] == geodesic.follow_chain(finder.padded_links, cells[k : k + 1], geodesic.move_chain(*moves[k]))[0]
 
 
 def test_line_of_sight_samples_under_a_cell_apart_miss_nothing(wall_room, monkeypatch):
@@ -369,7 +395,9 @@ def test_queries_are_deterministic_and_symmetric(pillar_room):
         path = pillar_room.shortest_path(a, b)
         assert np.array_equal(path, again.shortest_path(a, b))
         assert np.array_equal(path[::-1], pillar_room.shortest_path(b, a))
-        assert pillar_room.geodesic_distance(a, b) == pillar_room.geodesic_distance(b, a) == again.geodesic_distance(a, b)
+        assert (
+            pillar_room.geodesic_distance(a, b) == pillar_room.geodesic_distance(b, a) == again.geodesic_distance(a, b)
+        )
         assert np.array_equal(pillar_room.distance_field(b).values, again.distance_field(b).values)
 
 

@@ -1,4 +1,5 @@
 """Navmesh build stages on tiny hand-built scenes, queries, files, and the real meshes."""
+
 from __future__ import annotations
 
 import json
@@ -7,10 +8,15 @@ import numpy as np
 import pytest
 
 from scenekit import load_scene
-from scenekit.navmesh.heightfield import (
-    drop_small_islands, erode_walkable, filter_walkable_spans, label_islands, link_neighbors, rasterize_triangles,
-)
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh
+from scenekit.navmesh.heightfield import (
+    drop_small_islands,
+    erode_walkable,
+    filter_walkable_spans,
+    label_islands,
+    link_neighbors,
+    rasterize_triangles,
+)
 from tests.meshes import box, quad, scene_of
 
 SETTINGS = NavMeshSettings()
@@ -29,8 +35,9 @@ def ramp(length, width, rise, x0=0.0):
 def heightfield(sc, settings=SETTINGS):
     """Stage 1 on a grid with its corner at (0, 0) covering 0..10 m."""
     tri = sc.vertices[sc.faces]
-    return rasterize_triangles(tri, 0.0, 0.0, 200, 200, settings.cell_size, settings.cell_height,
-                               settings.max_slope_deg, settings.max_climb)
+    return rasterize_triangles(
+        tri, 0.0, 0.0, 200, 200, settings.cell_size, settings.cell_height, settings.max_slope_deg, settings.max_climb
+    )
 
 
 def spans_and_links(sc, settings=SETTINGS):
@@ -46,8 +53,16 @@ def test_settings_defaults_are_the_papers_locobot_and_habitats_grid():
     assert (s.max_climb, s.max_slope_deg, s.min_island_area) == (0.2, 45.0, 1.0)
 
 
-@pytest.mark.parametrize("field,value", [("cell_size", 0.0), ("agent_radius", -0.1), ("max_slope_deg", 95.0),
-                                         ("agent_height", float("nan")), ("max_climb", "0.2")])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("cell_size", 0.0),
+        ("agent_radius", -0.1),
+        ("max_slope_deg", 95.0),
+        ("agent_height", float("nan")),
+        ("max_climb", "0.2"),
+    ],
+)
 def test_bad_settings_raise_naming_the_field(field, value):
     with pytest.raises(NavMeshError, match=field):
         NavMeshSettings(**{field: value})
@@ -56,8 +71,11 @@ def test_bad_settings_raise_naming_the_field(field, value):
 def test_settings_from_dict_roundtrip_and_unknown_keys_fail_listing_valid_ones():
     s = NavMeshSettings(agent_radius=0.1, cell_size=0.1)
     assert NavMeshSettings.from_dict(s.to_dict()) == s
-    with pytest.raises(NavMeshError, match=r"NavMeshSettings: unknown key\(s\) \['agent_radus'\]; "
-                                           r"valid keys: \['cell_size'"):
+    with pytest.raises(
+        NavMeshError,
+        match=r"NavMeshSettings: unknown key\(s\) \['agent_radus'\]; "
+        r"valid keys: \['cell_size'",
+    ):
         NavMeshSettings.from_dict({"agent_radus": 0.1})
 
 
@@ -115,7 +133,7 @@ def test_neighbor_links_allow_steps_up_to_max_climb(step, linked):
     low = np.flatnonzero((i == 39) & (spans.z < 0.01))  # last floor column before the step
     assert len(low) == 80
     across = links[low, 0]
-    assert ((across >= 0).all() if linked else (across < 0).all())
+    assert (across >= 0).all() if linked else (across < 0).all()
     if linked:
         assert np.allclose(spans.z[across], step)
 
@@ -153,7 +171,7 @@ def test_islands_are_components_and_small_ones_are_dropped_largest_first():
     keep = erode_walkable(spans.column, links, 200, CS, 0.1)
     labels = label_islands(links, keep)
     assert len(np.unique(labels[labels >= 0])) == 3
-    kept = drop_small_islands(labels, CS ** 2, 1.0)
+    kept = drop_small_islands(labels, CS**2, 1.0)
     sizes = np.bincount(kept[kept >= 0])
     assert len(sizes) == 2 and sizes[0] > sizes[1]  # 0.9 m floor (0.49 m^2 eroded) dropped, ids by area
     assert (kept[labels < 0] == -1).all()
@@ -205,7 +223,7 @@ def test_island_of_and_islands_table(room):
     assert room.island_of(np.array([[1, 1, 0], [8, 1, 0.5]])).tolist() == [0, 1]
     big, small = room.islands
     assert isinstance(big, Island) and big.id == 0 and small.id == 1
-    assert small.area_m2 == pytest.approx(1.6 ** 2) and small.cell_count == 32 * 32
+    assert small.area_m2 == pytest.approx(1.6**2) and small.cell_count == 32 * 32
     assert small.radius_m == pytest.approx(np.hypot(0.775, 0.775), abs=1e-6)
     assert small.z_mean == pytest.approx(0.5)
     assert room.navigable_area == pytest.approx(sum(i.area_m2 for i in room.islands))
@@ -287,7 +305,9 @@ def test_queries_after_load_are_bit_for_bit_the_same(room, tmp_path):
 def test_load_detects_a_stale_navmesh(room, tmp_path):
     room.save(tmp_path / "room")
     other = scene_of(quad(0, 0, 3, 3), name="room")
-    with pytest.raises(NavMeshError, match=f"is stale: built from {room.source_hash} but source is {other.source_hash}"):
+    with pytest.raises(
+        NavMeshError, match=f"is stale: built from {room.source_hash} but source is {other.source_hash}"
+    ):
         NavMesh.load(tmp_path / "room", scene=other)
     with pytest.raises(NavMeshError, match="is stale"):
         NavMesh.load(tmp_path / "room", scene="0" * 64)
@@ -367,7 +387,7 @@ def test_dungeon_has_several_levels_and_bridges_over_floors(real_meshes):
     assert len(levels) >= 3
     grids = mesh.layer_grids()
     stacked = np.isfinite(grids.height).sum(axis=0) >= 2
-    assert stacked.sum() * mesh.cell_size ** 2 > 10.0  # walkable floor under walkable bridges
+    assert stacked.sum() * mesh.cell_size**2 > 10.0  # walkable floor under walkable bridges
     main = mesh.cell_z[mesh.cell_island == 0]
     assert main.max() - main.min() > 3.0  # stairs and ramps join levels into one island
 
@@ -394,12 +414,15 @@ def test_settings_default_to_the_locobot_and_for_robot_takes_another():
         NavMeshSettings.for_robot(0.18)
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("cell_size", 2.0, r"NavMeshSettings.cell_size: expected a number in \[0.005, 1\], got 2.0"),
-    ("agent_radius", -0.1, r"NavMeshSettings.agent_radius: expected a number in \[0, 5\], got -0.1"),
-    ("max_slope_deg", float("nan"), r"NavMeshSettings.max_slope_deg: expected a number in \[0, 89\], got nan"),
-    ("agent_height", True, r"NavMeshSettings.agent_height: expected a number in \[0.05, 5\], got True"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("cell_size", 2.0, r"NavMeshSettings.cell_size: expected a number in \[0.005, 1\], got 2.0"),
+        ("agent_radius", -0.1, r"NavMeshSettings.agent_radius: expected a number in \[0, 5\], got -0.1"),
+        ("max_slope_deg", float("nan"), r"NavMeshSettings.max_slope_deg: expected a number in \[0, 89\], got nan"),
+        ("agent_height", True, r"NavMeshSettings.agent_height: expected a number in \[0.05, 5\], got True"),
+    ],
+)
 def test_settings_out_of_range_name_the_field_range_and_value(field, value, message):
     with pytest.raises(NavMeshError, match=message):
         NavMeshSettings(**{field: value})

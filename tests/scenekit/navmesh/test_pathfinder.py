@@ -3,6 +3,7 @@
 Grids are boolean masks ``mask[j, i]`` (True = navigable cell), flat floors at z = 0; positions
 are in grid units (cell (i, j) covers [i, i+1) x [j, j+1)), lengths in meters.
 """
+
 import math
 
 import numpy as np
@@ -97,7 +98,7 @@ def test_detour_round_a_wall_is_longer_than_euclid_and_close_to_the_shortest(wal
 
 def test_distance_field_round_a_wall_is_within_a_few_percent(wall_grid):
     finder, index = wall_grid
-    (ub, cb), (ua, ca) = at(index, B), at(index, A)
+    (ub, cb), (_, ca) = at(index, B), at(index, A)
     values = finder.field(ub, cb)
     assert values.shape == (int((index >= 0).sum()),) and np.isfinite(values).all()
     assert values[cb] == pytest.approx(0.0, abs=1e-12)
@@ -112,7 +113,7 @@ def test_no_path_across_islands():
     mask = np.ones((20, 40), dtype=bool)
     mask[:, 19:21] = False  # a wall from edge to edge: two islands
     finder, index = finder_of(mask)
-    (ua, ca), (ub, cb) = at(index, (5.5, 5.5)), at(index, (30.5, 5.5))
+    (_, ca), (ub, cb) = at(index, (5.5, 5.5)), at(index, (30.5, 5.5))
     assert finder.cell_island[ca] != finder.cell_island[cb]
     assert len(np.unique(finder.cell_island)) == 2
     values = finder.field(ub, cb)

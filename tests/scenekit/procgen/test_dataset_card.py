@@ -1,11 +1,11 @@
 """Dataset cards: the shipped cards, validation errors, splits, materialize."""
+
 import textwrap
 
 import numpy as np
 import pytest
 
-from scenekit.procgen.dataset_card import (CARDS_DIR, DatasetCard, DatasetCardError, card_from_dict,
-                                   load_card, partition)
+from scenekit.procgen.dataset_card import CARDS_DIR, DatasetCard, DatasetCardError, card_from_dict, load_card, partition
 from scenekit.scene import load_scene
 
 TINY = """\
@@ -66,8 +66,7 @@ def test_procgen_mini_is_tiny_and_small():
 def test_a_card_reads_back_its_fields(tmp_path):
     card = load_card(write(tmp_path, TINY))
     assert isinstance(card, DatasetCard)
-    assert (card.name, card.description, card.style, card.seed, card.count) == (
-        "tiny", "two cad scenes", "cad", 5, 3)
+    assert (card.name, card.description, card.style, card.seed, card.count) == ("tiny", "two cad scenes", "cad", 5, 3)
     assert card.recipe.target_triangles is None
     assert card.settings.footprint_area_m2 == (45.0, 50.0)
     assert card.settings.furniture_per_m2 == 0.18  # the cad preset elsewhere
@@ -77,25 +76,30 @@ def test_a_card_reads_back_its_fields(tmp_path):
         card.seed = 6  # frozen
 
 
-@pytest.mark.parametrize("change, message", [
-    ({"colour": "red"}, "unknown key.* colour.* valid: name"),
-    ({"seed": None, "drop": "seed"}, "missing key.* seed"),
-    ({"style": "photoreal"}, "unknown apartment style 'photoreal'; valid styles: scan, cad"),
-    ({"seed": -2}, "seed must be an int >= 0"),
-    ({"count": 0}, "count must be an int >= 1"),
-    ({"name": "a b"}, "name must be a word"),
-    ({"recipe": {"target": 5}}, "unknown recipe key.* target.* valid: target_triangles"),
-    ({"recipe": {"target_triangles": 0}}, "target_triangles must be an int >= 1"),
-    ({"recipe": {"settings": {"walls": 3}}}, "recipe.settings: unknown apartment setting.* walls"),
-    ({"recipe": {"settings": {"wall_height_m": [2, 9]}}}, "recipe.settings: .*wall_height_m"),
-    ({"splits": {"training": ["apt_000"]}}, "unknown split name.* training.* valid: train, val"),
-    ({"splits": {"train": ["apt_003"]}}, "split train: scene id.* apt_003 not in the dataset"),
-    ({"splits": {"train": ["apt_000", "apt_000"]}}, "apt_000 listed twice"),
-    ({"splits": {"train": []}}, "split train must be a non-empty list"),
-    ({"splits": {"val": ["apt_001", "apt_002"], "val1": ["apt_001"], "val2": ["apt_001"]}},
-     "val1 and val2 share apt_001"),
-    ({"splits": {"val": ["apt_001"], "val1": ["apt_002"]}}, "val1 holds apt_002, which are not"),
-])
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"colour": "red"}, "unknown key.* colour.* valid: name"),
+        ({"seed": None, "drop": "seed"}, "missing key.* seed"),
+        ({"style": "photoreal"}, "unknown apartment style 'photoreal'; valid styles: scan, cad"),
+        ({"seed": -2}, "seed must be an int >= 0"),
+        ({"count": 0}, "count must be an int >= 1"),
+        ({"name": "a b"}, "name must be a word"),
+        ({"recipe": {"target": 5}}, "unknown recipe key.* target.* valid: target_triangles"),
+        ({"recipe": {"target_triangles": 0}}, "target_triangles must be an int >= 1"),
+        ({"recipe": {"settings": {"walls": 3}}}, "recipe.settings: unknown apartment setting.* walls"),
+        ({"recipe": {"settings": {"wall_height_m": [2, 9]}}}, "recipe.settings: .*wall_height_m"),
+        ({"splits": {"training": ["apt_000"]}}, "unknown split name.* training.* valid: train, val"),
+        ({"splits": {"train": ["apt_003"]}}, "split train: scene id.* apt_003 not in the dataset"),
+        ({"splits": {"train": ["apt_000", "apt_000"]}}, "apt_000 listed twice"),
+        ({"splits": {"train": []}}, "split train must be a non-empty list"),
+        (
+            {"splits": {"val": ["apt_001", "apt_002"], "val1": ["apt_001"], "val2": ["apt_001"]}},
+            "val1 and val2 share apt_001",
+        ),
+        ({"splits": {"val": ["apt_001"], "val1": ["apt_002"]}}, "val1 holds apt_002, which are not"),
+    ],
+)
 def test_bad_cards_raise_an_error_naming_the_file_and_the_problem(tmp_path, change, message):
     import yaml
 

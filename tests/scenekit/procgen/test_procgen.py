@@ -1,4 +1,5 @@
 """Procedural apartments: determinism, styles, sizes, floors, doors, triangle targets, files."""
+
 import json
 
 import numpy as np
@@ -6,11 +7,19 @@ import pytest
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from scenekit.procgen.apartment_mesh import layout_boxes
-from scenekit.procgen import (STYLE_PRESETS, STYLES, ApartmentSettings, ProcgenError,
-                              apartment_settings, generate_apartment, generate_dataset,
-                              layout_apartment, write_scene)
 from scenekit.navmesh import build_navmesh
+from scenekit.procgen import (
+    STYLE_PRESETS,
+    STYLES,
+    ApartmentSettings,
+    ProcgenError,
+    apartment_settings,
+    generate_apartment,
+    generate_dataset,
+    layout_apartment,
+    write_scene,
+)
+from scenekit.procgen.apartment_mesh import layout_boxes
 from scenekit.scene import load_scene
 from scenekit.seeding import procgen_scene_seed
 
@@ -101,10 +110,17 @@ def test_unknown_setting_lists_the_valid_fields():
         apartment_settings("scan", {"furniture_per_m3": 0.1})
 
 
-@pytest.mark.parametrize("field, value", [
-    ("footprint_area_m2", (100.0, 50.0)), ("wall_height_m", 2.5), ("door_width_m", (0.3, 0.5)),
-    ("furniture_per_m2", -0.1), ("edge_length_m", 0.0), ("floor_unevenness_m", 0.5),
-])
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("footprint_area_m2", (100.0, 50.0)),
+        ("wall_height_m", 2.5),
+        ("door_width_m", (0.3, 0.5)),
+        ("furniture_per_m2", -0.1),
+        ("edge_length_m", 0.0),
+        ("floor_unevenness_m", 0.5),
+    ],
+)
 def test_bad_setting_values_are_rejected(field, value):
     with pytest.raises(ProcgenError, match=f"ApartmentSettings.{field}"):
         ApartmentSettings(**{field: value})
@@ -146,8 +162,9 @@ def away_from_furniture(xy, layout, margin=0.1):
     keep = np.ones(len(xy), dtype=bool)
     for piece in layout.pieces:
         x0, y0, x1, y1 = piece.footprint
-        keep &= ~((xy[:, 0] > x0 - margin) & (xy[:, 0] < x1 + margin)
-                  & (xy[:, 1] > y0 - margin) & (xy[:, 1] < y1 + margin))
+        keep &= ~(
+            (xy[:, 0] > x0 - margin) & (xy[:, 0] < x1 + margin) & (xy[:, 1] > y0 - margin) & (xy[:, 1] < y1 + margin)
+        )
     return keep
 
 
@@ -155,8 +172,7 @@ def test_scan_floors_are_gently_uneven_and_cad_floors_flat(apartments):
     for seed in range(3):
         for style, lo, hi in (("cad", 0.0, 0.0), ("scan", 0.001, 0.03)):
             v = apartments[(style, seed)].vertices
-            low = (np.abs(v[:, 2]) < 0.05) & away_from_furniture(v[:, :2],
-                                                                 layout_apartment(style, seed))
+            low = (np.abs(v[:, 2]) < 0.05) & away_from_furniture(v[:, :2], layout_apartment(style, seed))
             assert low.sum() >= 4
             assert lo <= np.abs(v[low, 2]).max() <= hi + 1e-12
 
@@ -252,8 +268,7 @@ def test_walls_are_thick_and_of_room_height(apartments, style):
         assert 0.1 <= stats["wall_thickness_m"] <= 0.2
         assert 2.4 <= stats["wall_height_m"] <= 2.8
         tolerance = 0.1 if style == "scan" else 1e-9  # scan: centimeter vertex noise
-        assert apartments[(style, seed)].bounds[1, 2] == pytest.approx(stats["wall_height_m"],
-                                                                       abs=tolerance)
+        assert apartments[(style, seed)].bounds[1, 2] == pytest.approx(stats["wall_height_m"], abs=tolerance)
 
 
 @pytest.mark.parametrize("style", STYLES)
@@ -307,8 +322,11 @@ def test_the_free_floor_is_one_region_for_the_locobot(style):
             blocked[_cells(room.interior, cell)] = False
         for door in plan.doors:  # the gap through the wall
             half = plan.wall_thickness / 2
-            rect = ((door.a0, door.c - half, door.a1, door.c + half) if door.axis == 0
-                    else (door.c - half, door.a0, door.c + half, door.a1))
+            rect = (
+                (door.a0, door.c - half, door.a1, door.c + half)
+                if door.axis == 0
+                else (door.c - half, door.a0, door.c + half, door.a1)
+            )
             blocked[_cells(rect, cell, grow=True)] = False
         for box in boxes[low]:
             blocked[_cells((box[0, 0], box[0, 1], box[1, 0], box[1, 1]), cell, grow=True)] = True
@@ -324,10 +342,14 @@ def test_the_free_floor_is_one_region_for_the_locobot(style):
 def _cells(rect, cell, grow=False):
     x0, y0, x1, y1 = rect
     if grow:
-        return (slice(int(np.floor(y0 / cell)), int(np.ceil(y1 / cell))),
-                slice(int(np.floor(x0 / cell)), int(np.ceil(x1 / cell))))
-    return (slice(int(np.ceil(y0 / cell)), int(np.floor(y1 / cell))),
-            slice(int(np.ceil(x0 / cell)), int(np.floor(x1 / cell))))
+        return (
+            slice(int(np.floor(y0 / cell)), int(np.ceil(y1 / cell))),
+            slice(int(np.floor(x0 / cell)), int(np.ceil(x1 / cell))),
+        )
+    return (
+        slice(int(np.ceil(y0 / cell)), int(np.floor(y1 / cell))),
+        slice(int(np.ceil(x0 / cell)), int(np.floor(x1 / cell))),
+    )
 
 
 @pytest.mark.parametrize("style, seed", [("scan", 2), ("cad", 0)])

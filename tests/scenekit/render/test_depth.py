@@ -1,4 +1,5 @@
 """scenekit.DepthSensor: z-depth images against brute-force and analytic references, actors."""
+
 import math
 
 import numpy as np
@@ -57,7 +58,7 @@ def brute_force_depth(triangles, eye, dirs, chunk_pairs=2_000_000):
     out = np.full(len(dirs), np.inf)
     step = max(1, chunk_pairs // len(triangles))
     for start in range(0, len(dirs), step):
-        d = dirs[start:start + step]
+        d = dirs[start : start + step]
         p = np.cross(d[:, None, :], e2[None])  # (c, m, 3)
         det = np.einsum("mk,cmk->cm", e1, p)
         ok = np.abs(det) > 1e-12
@@ -66,7 +67,7 @@ def brute_force_depth(triangles, eye, dirs, chunk_pairs=2_000_000):
         v = (d @ q.T) * inv
         t = t_num[None] * inv
         hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 1e-9)
-        out[start:start + step] = np.where(hit, t, np.inf).min(axis=1)
+        out[start : start + step] = np.where(hit, t, np.inf).min(axis=1)
     return out
 
 
@@ -89,12 +90,14 @@ def box_mesh(center, half, yaw):
 
 def actor_meshes(actors: ActorSet):
     meshes = [
-        cylinder_mesh(actors.cylinder_xy[i], actors.cylinder_base_z[i], actors.cylinder_height[i],
-                      actors.cylinder_radius[i])
+        cylinder_mesh(
+            actors.cylinder_xy[i], actors.cylinder_base_z[i], actors.cylinder_height[i], actors.cylinder_radius[i]
+        )
         for i in range(actors.cylinder_count)
     ]
-    meshes += [box_mesh(actors.box_center[i], actors.box_half_extents[i], actors.box_yaw[i])
-               for i in range(actors.box_count)]
+    meshes += [
+        box_mesh(actors.box_center[i], actors.box_half_extents[i], actors.box_yaw[i]) for i in range(actors.box_count)
+    ]
     return meshes
 
 
@@ -109,9 +112,7 @@ def agreement(a, b, tol):
 ROOM_POSES = [([-2.1, -1.3, 0.0], 0.35), ([0.3, 1.7, 0.0], -1.2), ([2.2, -1.9, 0.0], 2.4)]
 MIXED_ACTORS = ActorSet.from_cylinders(
     [[0.9, -0.4], [-0.6, 1.1], [1.9, -1.2]], [0.0, 0.0, 0.0], [1.7, 0.5, 1.2], [0.25, 0.3, 0.2]
-).merged(ActorSet.from_boxes(
-    [[-1.2, -0.3, 0.3], [0.2, -1.6, 1.6]], [[0.3, 0.2, 0.3], [0.4, 0.25, 0.3]], [0.4, -0.9]
-))
+).merged(ActorSet.from_boxes([[-1.2, -0.3, 0.3], [0.2, -1.6, 1.6]], [[0.3, 0.2, 0.3], [0.4, 0.25, 0.3]], [0.4, -0.9]))
 
 
 @pytest.fixture(scope="module")
@@ -137,11 +138,24 @@ def test_paper_preset_is_the_authors_tilted_camera():
     assert DepthSensorSettings.preset("habitat").width == 256
 
 
-@pytest.mark.parametrize("field,value", [
-    ("width", 0), ("width", 12.5), ("height", 5000), ("height", True), ("hfov_deg", 0.0),
-    ("hfov_deg", 180.0), ("pitch_deg", -90.0), ("sensor_height", 0.0), ("min_depth", -0.1),
-    ("max_depth", float("nan")), ("max_depth", "10"), ("num_threads", -1), ("level_fast_path", "yes"),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("width", 0),
+        ("width", 12.5),
+        ("height", 5000),
+        ("height", True),
+        ("hfov_deg", 0.0),
+        ("hfov_deg", 180.0),
+        ("pitch_deg", -90.0),
+        ("sensor_height", 0.0),
+        ("min_depth", -0.1),
+        ("max_depth", float("nan")),
+        ("max_depth", "10"),
+        ("num_threads", -1),
+        ("level_fast_path", "yes"),
+    ],
+)
 def test_bad_settings_raise_naming_the_field(field, value):
     with pytest.raises(DepthSensorError, match=field):
         DepthSensorSettings(**{field: value})
@@ -156,8 +170,11 @@ def test_min_depth_must_be_below_max_depth():
 def test_settings_from_dict_and_yaml(tmp_path):
     s = DepthSensorSettings.from_dict({"preset": "paper", "width": 160, "height": 90})
     assert (s.width, s.height, s.pitch_deg) == (160, 90, -20.0)
-    with pytest.raises(DepthSensorError, match=r"DepthSensorSettings: unknown key\(s\) \['widht'\]; "
-                                               r"valid keys: \['width', .*'preset'\]"):
+    with pytest.raises(
+        DepthSensorError,
+        match=r"DepthSensorSettings: unknown key\(s\) \['widht'\]; "
+        r"valid keys: \['width', .*'preset'\]",
+    ):
         DepthSensorSettings.from_dict({"widht": 64})
     with pytest.raises(DepthSensorError, match="valid: default, habitat, paper"):
         DepthSensorSettings.preset("locobot")
@@ -239,8 +256,9 @@ def test_normalization_and_clipping():
 @pytest.mark.parametrize("low,high", [(0.0, 1.7), (0.1, 2.2), (0.5, 1.2)])
 def test_far_and_no_hit_pixels_are_exactly_one_for_any_range(low, high):
     """float32 rounding of (max - min) / (max - min) must not exceed 1."""
-    sensor = DepthSensor(wall_scene(3.0, size=2.0), DepthSensorSettings(width=8, height=8, min_depth=low,
-                                                                        max_depth=high))
+    sensor = DepthSensor(
+        wall_scene(3.0, size=2.0), DepthSensorSettings(width=8, height=8, min_depth=low, max_depth=high)
+    )
     assert np.all(sensor.render([0, 0, 0], 0.0) == 1.0)
     assert np.all(sensor.render([0, 0, 0], math.pi) == 1.0)
 
@@ -270,7 +288,7 @@ def test_cylinder_in_front_matches_analytic_depth_at_center_column():
     assert meters[16, 32] == pytest.approx(3.0 - 0.25, abs=1e-5)  # odd width: column 32 is on axis
     # off-axis column: solve |t (1, x) - (3, 0)| = r for the entry t
     x = (34 + 0.5 - 32.5) / sensor.settings.focal_px
-    a, b, c = 1 + x * x, -2 * 3.0, 9.0 - 0.25 ** 2
+    a, b, c = 1 + x * x, -2 * 3.0, 9.0 - 0.25**2
     assert meters[16, 34] == pytest.approx((-b - math.sqrt(b * b - 4 * a * c)) / (2 * a), abs=1e-5)
     # the cylinder's top edge: rows above 1.7 m at the entry see the wall
     top_row = meters[:, 32] < 7.0
@@ -320,10 +338,15 @@ def test_kernels_agree_on_raw_images():
     settings = DepthSensorSettings(width=40, height=30)
     sensor = DepthSensor(wall_scene(50.0), settings)
     n = 10
-    actors = ActorSet.from_cylinders(rng.uniform(-4, 4, (n, 2)), rng.uniform(-0.5, 1.0, n),
-                                     rng.uniform(0.2, 2.0, n), rng.uniform(0.1, 0.5, n)).merged(
-        ActorSet.from_boxes(np.c_[rng.uniform(-4, 4, (n, 2)), rng.uniform(0, 2, n)],
-                            rng.uniform(0.1, 0.6, (n, 3)), rng.uniform(-3, 3, n)))
+    actors = ActorSet.from_cylinders(
+        rng.uniform(-4, 4, (n, 2)), rng.uniform(-0.5, 1.0, n), rng.uniform(0.2, 2.0, n), rng.uniform(0.1, 0.5, n)
+    ).merged(
+        ActorSet.from_boxes(
+            np.c_[rng.uniform(-4, 4, (n, 2)), rng.uniform(0, 2, n)],
+            rng.uniform(0.1, 0.6, (n, 3)),
+            rng.uniform(-3, 3, n),
+        )
+    )
     x = (np.arange(40) + 0.5 - 20) / settings.focal_px
     y = (15 - np.arange(30) - 0.5) / settings.focal_px
     for yaw in np.linspace(0, 2 * math.pi, 7):
@@ -331,8 +354,7 @@ def test_kernels_agree_on_raw_images():
         a = np.full((30, 40), np.inf, np.float32)
         b = a.copy()
         composite_level(a, actors, pose.eye, pose.forward, pose.right, x, y)
-        composite_general(b, actors, pose.eye, pose.forward, pose.right, pose.up, x, y,
-                          settings.focal_px, 1e6)
+        composite_general(b, actors, pose.eye, pose.forward, pose.right, pose.up, x, y, settings.focal_px, 1e6)
         assert agreement(a, b, 1e-5) == 1.0
 
 
@@ -377,10 +399,13 @@ def test_level_kernel_candidate_rows_cover_every_hit():
     y = (63.5 - np.arange(127) - 0.5) / settings.focal_px
     assert (y == 0.0).any()
     n = 40
-    actors = ActorSet.from_cylinders(rng.uniform(-3, 3, (n, 2)), rng.uniform(-1.5, 1.5, n),
-                                     rng.uniform(0.1, 1.0, n), rng.uniform(0.05, 0.5, n))
+    actors = ActorSet.from_cylinders(
+        rng.uniform(-3, 3, (n, 2)), rng.uniform(-1.5, 1.5, n), rng.uniform(0.1, 1.0, n), rng.uniform(0.05, 0.5, n)
+    )
     everything = lambda t0, t1, low, high, y_rows: (  # noqa: E731  every row of every pair
-        np.repeat(np.arange(len(t0)), len(y_rows)), np.tile(np.arange(len(y_rows)), len(t0)))
+        np.repeat(np.arange(len(t0)), len(y_rows)),
+        np.tile(np.arange(len(y_rows)), len(t0)),
+    )
     for yaw in np.linspace(0, 2 * math.pi, 9):
         pose = sensor.camera_pose([0.0, 0.0, 0.0], yaw)
         pruned = np.full((127, 64), np.inf, np.float32)
@@ -398,8 +423,12 @@ def test_level_kernel_candidate_rows_cover_every_hit():
 def test_unchecked_actor_set_equals_the_checked_one():
     xy = np.array([[1.0, 2.0], [-0.5, 0.3]])
     checked = ActorSet.from_humans(xy, 0.1)
-    fast = ActorSet.unchecked(cylinder_xy=checked.cylinder_xy, cylinder_base_z=checked.cylinder_base_z,
-                              cylinder_height=checked.cylinder_height, cylinder_radius=checked.cylinder_radius)
+    fast = ActorSet.unchecked(
+        cylinder_xy=checked.cylinder_xy,
+        cylinder_base_z=checked.cylinder_base_z,
+        cylinder_height=checked.cylinder_height,
+        cylinder_radius=checked.cylinder_radius,
+    )
     assert len(fast) == len(checked) == 6 and fast.box_count == 0
     for name in ("cylinder_xy", "cylinder_base_z", "box_center", "box_half_extents", "box_yaw", "z_low", "z_high"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(checked, name))
@@ -448,7 +477,8 @@ def test_actor_reaching_behind_the_camera_is_drawn(room, pitch):
     settings = DepthSensorSettings(width=64, height=48, pitch_deg=pitch, level_fast_path=False)
     merged = trimesh.util.concatenate([trimesh.Trimesh(room.vertices, room.faces)] + actor_meshes(side))
     expected = DepthSensor(Scene.from_arrays(merged.vertices, merged.faces, "r"), settings).render_meters(
-        [0, 0, 0], 0.0)
+        [0, 0, 0], 0.0
+    )
     image = DepthSensor(room, settings).render_meters([0, 0, 0], 0.0, side)
     assert agreement(image, expected, 1e-4) > 0.995
     assert (image[:, :16] < 0.6).mean() > 0.3  # the near part fills the left edge
@@ -458,13 +488,15 @@ def test_humans_are_legs_torso_and_head():
     humans = ActorSet.from_humans([[3.0, 0.0]], base_z=0.0, height=1.7, radius=0.22)
     assert humans.cylinder_count == 3
     assert humans.z_low.min() == 0.0 and humans.z_high.max() == pytest.approx(1.7)
-    sensor = DepthSensor(wall_scene(8.0), DepthSensorSettings(width=128, height=128, pitch_deg=0.0,
-                                                              sensor_height=0.88))
+    sensor = DepthSensor(wall_scene(8.0), DepthSensorSettings(width=128, height=128, pitch_deg=0.0, sensor_height=0.88))
     meters = sensor.render_meters([0, 0, 0], 0.0, humans)
     rows = 0.88 + (64 - np.arange(128) - 0.5) / 64 * 3.0  # approximate height seen in each row at 3 m
     width = (meters < 7.0).sum(axis=1)
-    head, torso, legs = width[np.argmin(np.abs(rows - 1.6))], width[np.argmin(np.abs(rows - 1.1))], \
-        width[np.argmin(np.abs(rows - 0.4))]
+    head, torso, legs = (
+        width[np.argmin(np.abs(rows - 1.6))],
+        width[np.argmin(np.abs(rows - 1.1))],
+        width[np.argmin(np.abs(rows - 0.4))],
+    )
     assert torso > legs > head > 0
     assert (meters[:, 64] < 7.0).sum() == pytest.approx(1.7 / 3.0 * 64, abs=3)
 
@@ -534,8 +566,12 @@ def test_bad_actor_sets_raise():
     with pytest.raises(DepthSensorError, match=r"cylinder_radius must be > 0"):
         ActorSet.from_cylinders([[1.0, 2.0]], 0.0, 1.7, -0.2)
     with pytest.raises(DepthSensorError, match=r"cylinder_height must have shape \(2,\), got \(3,\)"):
-        ActorSet(cylinder_xy=np.zeros((2, 2)), cylinder_base_z=np.zeros(2), cylinder_height=np.ones(3),
-                 cylinder_radius=np.ones(2))
+        ActorSet(
+            cylinder_xy=np.zeros((2, 2)),
+            cylinder_base_z=np.zeros(2),
+            cylinder_height=np.ones(3),
+            cylinder_radius=np.ones(2),
+        )
     with pytest.raises(DepthSensorError, match=r"box_half_extents must have shape \(1, 3\)"):
         ActorSet(box_center=np.zeros((1, 3)), box_half_extents=np.ones((1, 2)), box_yaw=np.zeros(1))
     with pytest.raises(DepthSensorError, match="finite"):
