@@ -26,11 +26,10 @@ signed value when they overlap), while capsule-capsule distance is closed-form
 
 Cost and the default backend
 ----------------------------
-Measured with ``bench/crowd.py`` (2 busy cores, CPU time per step, ``update`` + ``check``):
-18 pedestrians cost 50-75 us with fcl (moving 19 objects from Python, 18 pair distances,
-the manager's broad phase; 20 us already at 3 pedestrians), over the ~30 us budget, and
-10-20 us with the analytic backend (one vectorized ``hypot``, most of it input checks).
-So ``backend="analytic"`` is the default and ``"fcl"`` the checked reference:
+``bench/crowd.py`` times both per step (``update`` + ``check``): fcl moves every object from
+Python and runs pair distances and the manager's broad phase, several times the analytic
+backend's one vectorized ``hypot``. So ``backend="analytic"`` is the default and ``"fcl"`` the
+checked reference:
 ``tests/crowd/test_collision.py`` proves both agree to 1e-6 m (in practice ~1e-15) on
 random configurations, with and without overlaps and with no pedestrians.
 """

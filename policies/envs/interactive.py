@@ -56,7 +56,7 @@ from typing import NamedTuple
 import numpy as np
 
 from scenekit.render.actors import ActorSet
-from scenekit.settings import checked_keys
+from scenekit.settings import check_int, check_real, checked_keys
 
 __all__ = [
     "InteractiveError",
@@ -194,18 +194,12 @@ class InteractiveSettings:
             ("object_friction", 0.0, 10.0, False),
             ("agent_friction", 0.0, 10.0, False),
         ):
-            value = getattr(self, name)
-            ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-            if not (ok and (value > low if low_open else value >= low) and value <= high):
-                raise InteractiveError(
-                    f"InteractiveSettings.{name} must be a number in "
-                    f"{'(' if low_open else '['}{low:g}, {high:g}], got {value!r}"
-                )
-            object.__setattr__(self, name, float(value))
+            value = check_real(
+                "InteractiveSettings", name, getattr(self, name), low, high, InteractiveError, low_open=low_open
+            )
+            object.__setattr__(self, name, value)
         for name, low, high in (("substeps", 1, 100), ("solver_iterations", 1, 200)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not low <= value <= high:
-                raise InteractiveError(f"InteractiveSettings.{name} must be an int in [{low}, {high}], got {value!r}")
+            check_int("InteractiveSettings", name, getattr(self, name), low, high, InteractiveError)
         if isinstance(self.objects, str) or not isinstance(self.objects, (tuple, list)) or not self.objects:
             raise InteractiveError(
                 f"InteractiveSettings.objects must be a non-empty list of catalog names, "

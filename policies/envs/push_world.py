@@ -68,6 +68,7 @@ from policies.envs.proxy import CollisionProxy
 from policies.envs.tasks import GRAVITY
 from policies.envs.world import World, disconnect_client, proxy_boxes, pybullet_client
 from scenekit.render.actors import ActorSet
+from scenekit.settings import check_real
 
 __all__ = ["PushStep", "PushWorld"]
 
@@ -145,8 +146,7 @@ class PushWorld:
             ("robot_mass", robot_mass),
             ("step_seconds", step_seconds),
         ):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < 1e6:
-                raise InteractiveError(f"PushWorld {name} must be a positive number, got {value!r}")
+            check_real("PushWorld", name, value, 0, 1e6, InteractiveError, low_open=True, high_open=True)
         self.settings = s = settings
         self.agent_radius, self.agent_height = float(agent_radius), float(agent_height)
         self.robot_mass, self.step_seconds = float(robot_mass), float(step_seconds)

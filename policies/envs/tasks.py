@@ -66,7 +66,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 from scenekit.robot import LOCOBOT, RobotSpec
-from scenekit.settings import checked_keys
+from scenekit.settings import check_int, check_real, checked_keys
 
 __all__ = [
     "TaskError",
@@ -135,8 +135,7 @@ class TaskSettings:
             _number(self, name, 0.0, 10.0, low_open=True)
         for name in ("slack_penalty", "backward_penalty", "collision_penalty", "success_reward"):
             _number(self, name, 0.0, 1e6)
-        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int) or self.max_steps < 1:
-            raise TaskError(f"TaskSettings.max_steps must be an int >= 1, got {self.max_steps!r}")
+        check_int("TaskSettings", "max_steps", self.max_steps, 1, 10**9, TaskError)
         if not isinstance(self.end_on_pedestrian_collision, bool):
             raise TaskError(
                 f"TaskSettings.end_on_pedestrian_collision must be True or False, "
@@ -150,14 +149,8 @@ class TaskSettings:
 
 
 def _number(settings, name: str, low: float, high: float, low_open: bool = False) -> None:
-    value = getattr(settings, name)
-    ok = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
-    ok = ok and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        raise TaskError(
-            f"TaskSettings.{name} must be a number in {'(' if low_open else '['}{low:g}, {high:g}], got {value!r}"
-        )
-    object.__setattr__(settings, name, float(value))
+    value = check_real("TaskSettings", name, getattr(settings, name), low, high, TaskError, low_open=low_open)
+    object.__setattr__(settings, name, value)
 
 
 class StepFacts(NamedTuple):

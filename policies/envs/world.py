@@ -215,8 +215,7 @@ class World:
         import pybullet
 
         for name, value in (("agent_radius", agent_radius), ("agent_height", agent_height)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value <= 5:
-                raise WorldError(f"World {name} must be a number in (0, 5] m, got {value!r}")
+            check_real("World", name, value, 0, 5, WorldError, low_open=True)
         if not isinstance(settings, WorldSettings):
             raise WorldError(f"World settings must be WorldSettings, got {type(settings).__name__}")
         self.agent_radius, self.agent_height, self.settings = float(agent_radius), float(agent_height), settings
