@@ -12,7 +12,9 @@ import pytest
 
 from policies.envs import NavEnv, NavEnvConfig, NavEnvError
 from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, save_episodes
+from scenekit.navmesh import NavMeshSettings
 from scenekit.render.depth import DepthSensorSettings
+from scenekit.robot import RobotSpec
 from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
@@ -442,3 +444,24 @@ def test_the_pybullet_camera_draws_the_actors_it_is_given(scenes):
         assert np.array_equal(camera.render(position, 0.0), empty)  # the pool body is parked again
     finally:
         camera.close()
+
+
+# ------------------------------------------------------------------ the robot
+def test_the_env_drives_at_its_robots_speeds(scenes):
+    env = NavEnv(config(scenes, robot=RobotSpec(max_linear_speed=0.25, max_angular_speed=math.pi)))
+    try:
+        env.reset(options={"episode": corridor_episode(1.0, 6.0)})
+        for _, _, _, _, info in run(env, [[1.0, 0.0]] * 10):
+            pass
+        assert info["position"][0] == pytest.approx(1.25)  # 10 steps of 0.1 s at 0.25 m/s
+        _, _, _, _, info = env.step([0.0, 1.0])
+        assert info["yaw"] == pytest.approx(math.pi * 0.1)
+    finally:
+        env.close()
+
+
+def test_a_navmesh_for_another_body_than_the_robots_is_refused(scenes):
+    with pytest.raises(NavEnvError, match=r"agent_radius / agent_height 0.25 / 0.8 m differ from the robot's 0.18"):
+        config(scenes, navmesh=NavMeshSettings(agent_radius=0.25))
+    big = RobotSpec(radius=0.25)
+    assert config(scenes, robot=big, navmesh=NavMeshSettings.for_robot(big)).robot is big
