@@ -15,6 +15,8 @@ import hashlib
 import numpy as np
 
 __all__ = [
+    "AUGMENT_STREAM",
+    "augment_seed",
     "ENVIRONMENT_STREAM",
     "EPISODE_STREAMS",
     "dataset_split_rng",
@@ -33,6 +35,9 @@ __all__ = [
 ENVIRONMENT_STREAM = 7919
 """Key that separates a run's environment seeds from its weight / action-noise seeds."""
 
+AUGMENT_STREAM = 104729
+"""Key that separates a run's image-augmentation seeds from its other seeds."""
+
 EPISODE_STREAMS = {"episode": 0, "pedestrians": 1, "egomotion": 2, "objects": 3}
 """Independent random streams of one episode (the spawn key's second entry)."""
 
@@ -49,6 +54,12 @@ def derive_seed(seed: int, *keys: int) -> int:
 def environment_seed(run_seed: int, rank: int = 0) -> int:
     """The seed of process ``rank``'s training environments (scene schedules, episodes, pedestrians)."""
     return derive_seed(run_seed, ENVIRONMENT_STREAM, rank)
+
+
+def augment_seed(run_seed: int, rank: int = 0, update: int = 0) -> int:
+    """The seed of process ``rank``'s image-augmentation draws from update ``update`` on (0 at the start;
+    a resumed run restarts them at its update count)."""
+    return derive_seed(run_seed, AUGMENT_STREAM, rank, update)
 
 
 def env_shard_seed(seed: int, index: int) -> int:

@@ -34,9 +34,11 @@ pair; the critic stores no hidden state, so rsl-rl's storage keeps the LSTM stat
 Update minibatches (rsl-rl's recurrent generator) arrive padded, observations ``[T, N, ...]`` with
 masks ``[T, N]``; only the valid frames are augmented and encoded, then scattered back for the LSTM.
 
-Randomness: the augmentation crops and the action noise come from one ``torch.Generator`` seeded
-with ``seed`` (one per device). Evaluation (``model.eval()``) puts the augment in evaluation mode
-(center crop) and ``forward(..., stochastic_output=False)`` returns the Gaussian mean.
+Randomness: the action noise comes from one ``torch.Generator`` seeded with ``seed`` (one per
+device). Image augmentation is drawn once per collected frame, outside the network
+(:mod:`policies.train.augmentation`), so PPO's ratio compares old and new policy on the same
+image; the network applies the augment's evaluation transform (center crop) under ``model.eval()``,
+where ``forward(..., stochastic_output=False)`` returns the Gaussian mean.
 
 Export: :mod:`policies.models.export`.
 """
@@ -89,9 +91,10 @@ class DepthLSTMModel(nn.Module):
     state_features : size of the embedding of the flat observations.
     rnn_hidden_dim, rnn_num_layers : LSTM size.
     init_std : initial action standard deviation (> 0), learned in log space.
-    seed : seed of the generator for augmentation draws and action noise.
-    image_augment : applied to the frames before the encoder, random in training mode, evaluation
-        mode under ``model.eval()``; the encoder is sized from its ``output_shape``. None: identity.
+    seed : seed of the generator for the action noise.
+    image_augment : sizes the encoder (its ``output_shape``) and, under ``model.eval()``, transforms the
+        frames deterministically (e.g. the center crop). In training mode the frames must already be
+        augmented (drawn at collection, :mod:`policies.train.augmentation`). None: identity.
     """
 
     is_recurrent: bool = True
@@ -136,6 +139,7 @@ class DepthLSTMModel(nn.Module):
         if image_augment is not None:
             encoder_shape = tuple(image_augment.output_shape(self.depth_shape))
 
+        self.encoder_shape = tuple(int(n) for n in encoder_shape)
         self.encoder = build_encoder(encoder, encoder_shape, encoder_width)
         self.visual_fc = nn.Sequential(nn.Linear(self.encoder.output_dim, visual_features), nn.ReLU(inplace=True))
         self.state_fc = nn.Sequential(nn.Linear(self.state_dim, state_features), nn.ReLU(inplace=True))
@@ -211,10 +215,20 @@ class DepthLSTMModel(nn.Module):
         return self.critic_head(out.squeeze(0))
 
     def _encode(self, depth: torch.Tensor) -> torch.Tensor:
-        """[n, C, H, W] frames -> [n, visual_features] float32; augmented (random only in training
-        mode), in the model's :data:`PRECISIONS` arithmetic."""
-        if self.image_augment is not None:
-            depth = self.image_augment(depth, generator=self._generator_on(depth.device))
+        """[n, C, H, W] frames -> [n, visual_features] float32, in the model's :data:`PRECISIONS` arithmetic.
+
+        With an image augment: in evaluation mode its deterministic transform (e.g. the center crop)
+        is applied here; in training mode the frames must arrive augmented already (drawn once per
+        collected frame: :class:`policies.train.augmentation.AugmentedObservations`), so the rollout
+        and the PPO update see the same image.
+        """
+        if self.image_augment is not None and not self.training:
+            depth = self.image_augment(depth)
+        elif tuple(depth.shape[1:]) != self.encoder_shape:
+            raise ModelError(
+                f"training frames are {tuple(depth.shape[1:])} but the encoder takes {self.encoder_shape}: with an "
+                "image augment, training frames arrive augmented (policies.train.augmentation.AugmentedObservations)"
+            )
         bf16 = self._encoder_bf16(depth.device)
         with torch.autocast(depth.device.type, dtype=torch.bfloat16, enabled=bf16):
             features = self.visual_fc(self.encoder(depth))

@@ -24,8 +24,10 @@ from rsl_rl.runners import OnPolicyRunner
 from policies.config import TrainConfig
 from policies.errors import ConfigError
 from policies.models import ImageAugment, export_policy
+from policies.train.augmentation import AugmentedObservations
 from policies.train.distributed import Distributed
 from policies.train.ppo import check_finite, check_observations
+from scenekit.seeding import augment_seed
 
 __all__ = ["IterationCallback", "IterationStats", "NavRunner", "PhaseThreads", "build_runner"]
 
@@ -241,13 +243,17 @@ def build_runner(
     """A :class:`NavRunner` for ``env`` (``cfg.num_envs`` environments, groups :data:`OBS_GROUPS`).
 
     Weights are initialized from ``cfg.seed`` (same on every process) without touching torch's global
-    generator; ``image_augment`` (e.g. ``augment.parse_stack(spec).image``) sizes the encoder and
-    runs on the depth frames in training. ``log_dir``: TensorBoard folder, None for no logging.
+    generator; ``image_augment`` (e.g. ``augment.parse_stack(spec).image``) sizes the encoder, is
+    drawn once per collected frame (:class:`policies.train.augmentation.AugmentedObservations` wraps
+    ``env``; rollout and update see the same frame) and gives the network its evaluation transform.
+    ``log_dir``: TensorBoard folder, None for no logging.
     ``dist``: this process's torchrun place (default: read from the environment).
     """
     if env.num_envs != cfg.num_envs:
         raise ConfigError(f"TrainConfig.num_envs is {cfg.num_envs} but the environment has {env.num_envs}")
     dist = Distributed.from_env() if dist is None else dist
+    if image_augment is not None:  # one draw per collected frame, replayed by the update
+        env = AugmentedObservations(env, image_augment, augment_seed(cfg.seed, dist.rank))
     runner_cfg = cfg.to_rsl_rl_dict(rank=dist.rank)
     runner_cfg["actor"]["image_augment"] = image_augment
     runner_cfg["distributed"] = dist

@@ -89,7 +89,9 @@ class SharedEncoderPPO(PPO):
                 f"obs_groups: actor and critic share one network, so they must read the same "
                 f"groups, got {cfg['obs_groups']}"
             )
-        actor = actor_class(obs, cfg["obs_groups"], "actor", env.num_actions, **actor_cfg).to(device)
+        # the network is sized from raw frames; with augmentation at collection the storage holds augmented ones
+        model_obs = env.raw_observations() if hasattr(env, "raw_observations") else obs
+        actor = actor_class(model_obs, cfg["obs_groups"], "actor", env.num_actions, **actor_cfg).to(device)
         critic = critic_class(actor)
         storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
         alg = alg_class(actor, critic, storage, device=device, **alg_cfg, multi_gpu_cfg=cfg["multi_gpu"])

@@ -34,7 +34,7 @@ from policies.train.callbacks import PedestrianCurriculum, ProgressBar, Progress
 from policies.train.checkpoints import checkpoint_path, latest_checkpoint, resume_checkpoint
 from policies.train.distributed import Distributed
 from policies.train.loop import IterationCallback, NavRunner, PhaseThreads, build_runner
-from scenekit.seeding import derive_seed, environment_seed
+from scenekit.seeding import augment_seed, derive_seed, environment_seed
 
 __all__ = ["build_training_env", "checkpoint_path", "latest_checkpoint", "resume_checkpoint", "run_training", "train"]
 
@@ -66,6 +66,8 @@ def train(
     if start is not None:
         runner.load(str(start))
         runner.alg.get_policy().reseed(derive_seed(cfg.seed, dist.rank, runner.current_learning_iteration))
+        if image_augment is not None:  # the collection draws restart from a known state too
+            runner.env.reseed(augment_seed(cfg.seed, dist.rank, runner.current_learning_iteration))
     writer = dist.rank == 0
     if writer:
         out.mkdir(parents=True, exist_ok=True)

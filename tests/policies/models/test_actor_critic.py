@@ -185,22 +185,25 @@ def test_critic_refuses_an_update_batch_the_actor_did_not_process():
         SharedCritic(model)(obs, masks=torch.ones(2, 3, dtype=torch.bool))
 
 
-def test_crop_augment_sizes_the_encoder_and_is_random_only_in_training():
+def test_crop_augment_sizes_the_encoder_and_center_crops_only_in_evaluation():
     model, env = make_model(image_augment=Crop(), size=50, **SMALL)
     frames = count_encoder_frames(model)
     obs = env.get_observations()
     with torch.no_grad():
-        train_a = model(obs)
+        with pytest.raises(ModelError, match=r"training frames are \(1, 50, 50\) but the encoder takes \(1, 46, 46\)"):
+            model(obs)  # training frames come augmented from the rollout (policies.train.augmentation)
+        cropped = obs.clone()
+        cropped["depth"] = obs["depth"][..., 2:48, 2:48]
         model.reset()
-        train_b = model(obs)
+        train = model(cropped)
         model.eval()
         model.reset()
         eval_a = model(obs)
         model.reset()
         eval_b = model(obs)
     assert frames[0] == (3, 1, 46, 46)  # 50 px - 8% = 46 px
-    assert not torch.allclose(train_a, train_b)
-    assert torch.equal(eval_a, eval_b)
+    assert torch.equal(eval_a, eval_b)  # the center crop: deterministic
+    torch.testing.assert_close(eval_a, train)  # = the centered 46 px window the training call got
     assert model.image_augment.training is False
     model.train()
     assert model.image_augment.training is True

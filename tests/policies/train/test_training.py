@@ -10,7 +10,7 @@ import torch
 import yaml
 from rsl_rl.utils import resolve_callable
 
-from augment import Crop
+from augment import Crop, Cutout
 from policies.config import ModelConfig, PPOConfig, TrainConfig
 from policies.envs.fake import FakeNavVecEnv
 from policies.errors import ConfigError
@@ -24,6 +24,7 @@ from policies.train import (
     latest_checkpoint,
     train,
 )
+from policies.train.augmentation import AugmentedObservations
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 SIZE = 40
@@ -169,6 +170,38 @@ def test_encoder_runs_once_per_collection_step_and_once_per_minibatch(tmp_path):
     update = [n for inference, n in calls if not inference]
     assert collection == [4] * (8 + 1)  # 8 steps + the bootstrap value of the last observation
     assert len(update) == 2 * 2 and sum(update) == 2 * 8 * 4  # every valid frame once per epoch
+
+
+@pytest.mark.parametrize("augment", [Crop(), Cutout()], ids=["crop", "cutout"])
+def test_the_update_sees_the_augmented_frames_the_rollout_acted_on(tmp_path, augment):
+    """One draw per collected frame: PPO's old and new log-probabilities are of the same image."""
+    cfg = tiny_config(tmp_path, steps=8)
+    runner = build_runner(tiny_env(cfg), cfg, image_augment=augment)
+    seen = {True: [], False: []}  # inference mode (rollout) / not (update) -> frames the encoder got
+    runner.alg.actor.encoder.register_forward_hook(
+        lambda module, args, out: seen[torch.is_inference_mode_enabled()].append(args[0].detach().clone())
+    )
+    runner.start(1)
+    runner.run_iteration()
+    rollout = torch.cat(seen[True][:8])  # 8 steps x 4 envs (the 9th call is the bootstrap value)
+    update = torch.cat(seen[False][:2])  # first epoch: both minibatches, every valid frame once
+    assert rollout.shape[1:] == augment.output_shape((1, SIZE, SIZE))
+    key = lambda frames: sorted(hash(f.numpy().tobytes()) for f in frames)  # noqa: E731
+    assert key(rollout) == key(update)  # the same frames, not a new draw
+    raw = runner.env.raw_observations()["depth"]
+    assert not torch.equal(
+        runner.env.get_observations()["depth"][..., : rollout.shape[-1]], raw[..., : rollout.shape[-1]]
+    )
+
+
+def test_augmentation_draws_repeat_for_a_seed_and_differ_between_seeds(tmp_path):
+    cfg = tiny_config(tmp_path)
+    frames = []
+    for seed in (3, 3, 4):
+        wrapped = AugmentedObservations(tiny_env(cfg), Cutout(), seed)
+        wrapped.step(torch.zeros(cfg.num_envs, 2))
+        frames.append(wrapped.get_observations()["depth"])
+    assert torch.equal(frames[0], frames[1]) and not torch.equal(frames[0], frames[2])
 
 
 @pytest.mark.filterwarnings("ignore::torch.jit.TracerWarning", "ignore:`torch.jit:DeprecationWarning")
