@@ -2,7 +2,8 @@
 
 Trains ``policies train``'s pipeline (run_training: VecNavEnv of NavEnvs, rsl-rl PPO, DD-PPO
 settings) on the first 8 training scenes of a dataset card (default procgen-scan, Gibson-4+-like
-homes) for ``--minutes``, then evaluates deterministically on fixed episodes of held-out scenes
+homes) for ``--minutes`` (or ``--steps`` environment steps, resumable with ``--resume``), then
+evaluates deterministically on fixed episodes of held-out scenes
 (``policies eval``'s evaluation):
 
 1. the final checkpoint on ``--val-scenes`` val1 scenes, with the random-action and always-forward
@@ -23,8 +24,8 @@ for selected, last, random, forward; then ``train_env_steps``, ``train_minutes``
 config.yaml, progress.csv, TensorBoard logs, checkpoints and the evaluations; ``--skip-training``
 evaluates the run already there with its own config.yaml (the training options are then ignored).
 
-    .venv/bin/python bench/learning.py [--minutes 10] [--scenes procgen-scan] [--episodes 30] [--select 6]
-                                       [--precision bf16] [--skip-training]
+    .venv/bin/python bench/learning.py [--minutes 10 | --steps 1300000 [--resume]] [--scenes procgen-scan]
+                                       [--episodes 30] [--select 6] [--precision bf16] [--skip-training]
 """
 
 from __future__ import annotations
@@ -53,6 +54,10 @@ from policies.train.runner import run_training  # noqa: E402
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--minutes", type=float, default=10.0, help="training wall-clock budget (default 10)")
+    parser.add_argument(
+        "--steps", type=int, default=None, help="train for this many environment steps instead of --minutes"
+    )
+    parser.add_argument("--resume", action="store_true", help="continue the run in --out (with --steps)")
     parser.add_argument("--scenes", default="procgen-scan", help="dataset card (default procgen-scan)")
     parser.add_argument("--train-scenes", type=int, default=8, help="first K training scenes (default 8)")
     parser.add_argument("--val-scenes", type=int, default=2, help="first K val1 scenes (default 2)")
@@ -88,7 +93,7 @@ def main() -> int:
                 "workers": args.workers,
                 "data_dir": args.data_dir,
                 "train": {
-                    "total_steps": 10**9,
+                    "total_steps": args.steps or 10**9,
                     "num_envs": args.envs,
                     "seed": args.seed,
                     "out_dir": str(out),
@@ -104,10 +109,13 @@ def main() -> int:
             parser.error(f"--skip-training: {out} holds no checkpoints")
         config = RunConfig.from_yaml(out / "config.yaml")
     else:
-        if out.exists():
+        if args.resume and args.steps is None:
+            parser.error("--resume needs --steps (a time budget cannot be resumed)")
+        if out.exists() and not args.resume:
             shutil.rmtree(out)
         train_start = time.perf_counter()
-        run_training(config, max_minutes=args.minutes, progress=True, command="bench/learning.py")
+        minutes = None if args.steps else args.minutes
+        run_training(config, resume=args.resume, max_minutes=minutes, progress=True, command="bench/learning.py")
         train_minutes = (time.perf_counter() - train_start) / 60
 
     series = read_progress(out)

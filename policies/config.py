@@ -48,6 +48,12 @@ from policies.errors import ConfigError
 from scenekit.seeding import derive_seed
 from scenekit.settings import check_int, checked_keys
 
+ACTION_MEANS = ("linear", "tanh")
+"""Valid ``ModelConfig.action_mean`` values."""
+
+SCHEDULES = ("fixed", "linear", "adaptive")
+"""Valid ``PPOConfig.schedule`` values (learning-rate schedules)."""
+
 ENCODERS = ("resnet18", "nature_cnn")
 """Valid ``ModelConfig.encoder`` names (built by :func:`policies.models.build_encoder`)."""
 
@@ -67,9 +73,21 @@ PRESETS = {
             "visual_features": 256,
             "rnn_hidden_dim": 256,
             "rnn_num_layers": 1,
+            # departs from the paper (issue 13's diagnosis): Adam moves the log-std by at most about the
+            # learning rate per step, so from 1.0 it cannot shrink within a CPU budget and the mean
+            # escapes the [-1, 1] box instead (bang-bang actions, stop never sampled near the goal)
+            "init_std": 0.5,
+            "action_mean": "tanh",
         },
         "run": {"depth_size": 64, "workers": 2},
-        "train": {"num_envs": 16, "checkpoint_every": 10, "total_steps": 5_000_000, "log_interval": 0},
+        "train": {
+            "num_envs": 16,
+            "checkpoint_every": 10,
+            "total_steps": 5_000_000,
+            "log_interval": 0,
+            # departs from DD-PPO: rsl-rl's internals, which the cpu preset has always trained with
+            "ppo": {"normalize_advantage": True, "half_squared_value_loss": False, "adam_eps": 1e-8},
+        },
     },
     "paper": {
         "model": {
@@ -78,6 +96,8 @@ PRESETS = {
             "visual_features": 512,
             "rnn_hidden_dim": 512,
             "rnn_num_layers": 2,
+            "init_std": 1.0,
+            "action_mean": "linear",
         },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
@@ -108,8 +128,18 @@ class PPOConfig:
     gamma : discount per step (0.1 s), [0, 1], default 0.99.
     lam : GAE lambda, [0, 1], default 0.95.
     use_clipped_value_loss : clip the value update like the policy ratio, default True (DD-PPO).
-    schedule : "fixed" (DD-PPO) or "adaptive" (rsl-rl: scale the learning rate to ``desired_kl``).
+    schedule : learning-rate schedule: "fixed" (DD-PPO), "linear" (decay to 0 over the run, habitat's
+        ``use_linear_lr_decay``) or "adaptive" (rsl-rl: scale the rate to ``desired_kl``).
     desired_kl : target KL for the adaptive schedule, > 0, default 0.01.
+    normalize_advantage : standardize the rollout's advantages (rsl-rl always does); default False,
+        DD-PPO's ``use_normalized_advantage: False``.
+    half_squared_value_loss : the value loss is 0.5 x the (clipped) squared error, as habitat-lab's
+        ``ppo.py`` (rsl-rl drops the 0.5); default True.
+    adam_eps : Adam's epsilon, > 0; default 1e-5 (DD-PPO's ``eps``; torch's default is 1e-8).
+
+    The defaults are DD-PPO's (habitat-lab ``ddppo_pointnav.yaml`` and ``ppo.py``), the paper's
+    "same learning hyperparameters"; where rsl-rl's internals differ (advantage normalization, the
+    value loss's 0.5, Adam's epsilon) the fields above restore DD-PPO's.
     """
 
     clip_param: float = 0.2
@@ -125,6 +155,9 @@ class PPOConfig:
     use_clipped_value_loss: bool = True
     schedule: str = "fixed"
     desired_kl: float = 0.01
+    normalize_advantage: bool = False
+    half_squared_value_loss: bool = True
+    adam_eps: float = 1e-5
 
     def __post_init__(self) -> None:
         _check_types(self)
@@ -133,11 +166,11 @@ class PPOConfig:
             _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
         for name in ("value_loss_coef", "entropy_coef"):
             _expect(self, name, getattr(self, name) >= 0, "a number >= 0")
-        for name in ("learning_rate", "max_grad_norm", "desired_kl"):
+        for name in ("learning_rate", "max_grad_norm", "desired_kl", "adam_eps"):
             _expect(self, name, getattr(self, name) > 0, "a number > 0")
         for name in ("gamma", "lam"):
             _expect(self, name, 0 <= getattr(self, name) <= 1, "a number in [0, 1]")
-        _expect(self, "schedule", self.schedule in ("fixed", "adaptive"), "one of ['fixed', 'adaptive']")
+        _expect(self, "schedule", self.schedule in SCHEDULES, f"one of {list(SCHEDULES)}")
 
 
 @dataclass
@@ -154,7 +187,9 @@ class ModelConfig:
     state_features : embedding size of the state vector, >= 1, default 64.
     rnn_hidden_dim : LSTM units, >= 1.
     rnn_num_layers : LSTM layers, >= 1.
-    init_std : initial action standard deviation (actions in [-1, 1]), > 0, default 1.0.
+    init_std : initial action standard deviation (actions in [-1, 1]), > 0 (paper preset 1.0).
+    action_mean : "linear" (the paper's: the actor head's output is the Gaussian's mean) or "tanh"
+        (the mean is ``tanh`` of it, so it stays inside the [-1, 1] action box the env clips to).
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
         (``bench/train_throughput.py`` measures the gain on a machine).
@@ -167,7 +202,8 @@ class ModelConfig:
     state_features: int = 64
     rnn_hidden_dim: int | None = None
     rnn_num_layers: int | None = None
-    init_std: float = 1.0
+    init_std: float | None = None
+    action_mean: str | None = None
     precision: str = "fp32"
 
     def __post_init__(self) -> None:
@@ -182,6 +218,7 @@ class ModelConfig:
         for name in ("visual_features", "state_features", "rnn_hidden_dim", "rnn_num_layers"):
             _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
+        _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
 
     def model_kwargs(self) -> dict:
         """Constructor arguments of :class:`policies.models.DepthLSTMModel` (all but ``preset``)."""
@@ -324,7 +361,7 @@ def preset_defaults(preset: str) -> dict:
     values = {**copy.deepcopy(PRESETS[preset]["run"]), "train": copy.deepcopy(PRESETS[preset]["train"])}
     if values["workers"] is None:
         values["workers"] = min(os.cpu_count() or 1, values["train"]["num_envs"])
-    values["train"]["model"] = {"preset": preset}
+    values["train"]["model"] = {"preset": preset}  # the sizes and action settings follow from it
     return values
 
 

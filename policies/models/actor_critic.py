@@ -54,7 +54,7 @@ from rsl_rl.modules.distribution import GaussianDistribution
 from tensordict import TensorDict
 from torch import nn
 
-from policies.config import PRECISIONS
+from policies.config import ACTION_MEANS, PRECISIONS
 from policies.models.encoders import ModelError, build_encoder
 
 
@@ -91,6 +91,7 @@ class DepthLSTMModel(nn.Module):
     state_features : size of the embedding of the flat observations.
     rnn_hidden_dim, rnn_num_layers : LSTM size.
     init_std : initial action standard deviation (> 0), learned in log space.
+    action_mean : "linear" (the head's output is the mean) or "tanh" (the mean stays in [-1, 1]).
     seed : seed of the generator for the action noise.
     image_augment : sizes the encoder (its ``output_shape``) and, under ``model.eval()``, transforms the
         frames deterministically (e.g. the center crop). In training mode the frames must already be
@@ -112,11 +113,15 @@ class DepthLSTMModel(nn.Module):
         rnn_hidden_dim: int = 512,
         rnn_num_layers: int = 2,
         init_std: float = 1.0,
+        action_mean: str = "linear",
         seed: int = 0,
         image_augment: ImageAugment | None = None,
         precision: str = "fp32",
     ) -> None:
         super().__init__()
+        if action_mean not in ACTION_MEANS:
+            raise ModelError(f"unknown action_mean {action_mean!r}; valid: {list(ACTION_MEANS)}")
+        self.action_mean = action_mean
         if precision not in PRECISIONS:
             raise ModelError(f"unknown precision {precision!r}; valid: {list(PRECISIONS)}")
         self.precision = precision
@@ -183,12 +188,16 @@ class DepthLSTMModel(nn.Module):
         ``[B, output_dim]`` (or ``[T, num_envs, output_dim]`` for a batch) actions.
         """
         latent = self._latent(obs, masks, hidden_state)
-        mean = self.actor_head(latent)
+        mean = self.mean_of(self.actor_head(latent))
         self._pending_value = (obs, masks, self.critic_head(latent))
         if not stochastic_output:
             return mean
         self.distribution.update(mean)
         return mean + self.distribution.std * self._draw_noise(mean.shape)
+
+    def mean_of(self, head: torch.Tensor) -> torch.Tensor:
+        """The Gaussian's mean from the actor head's output: itself, or its ``tanh`` (``action_mean``)."""
+        return torch.tanh(head) if self.action_mean == "tanh" else head
 
     def _draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
         """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""

@@ -37,6 +37,7 @@ class DeterministicPolicy(nn.Module):
         self.state_fc = copy.deepcopy(model.state_fc)
         self.lstm = copy.deepcopy(model.rnn.rnn)
         self.actor_head = copy.deepcopy(model.actor_head)
+        self.tanh_mean = model.action_mean == "tanh"
         self.depth_shape = model.depth_shape
         self.state_dim = model.state_dim
         self.eval()
@@ -49,7 +50,8 @@ class DeterministicPolicy(nn.Module):
             depth = self.image_augment(depth)
         features = torch.cat([self.visual_fc(self.encoder(depth)), self.state_fc(state)], dim=-1)
         out, (h, c) = self.lstm(features.unsqueeze(0), (hidden[0], hidden[1]))
-        return self.actor_head(out.squeeze(0)), torch.stack([h, c])
+        mean = self.actor_head(out.squeeze(0))
+        return (torch.tanh(mean) if self.tanh_mean else mean), torch.stack([h, c])
 
     def initial_hidden(self, batch_size: int) -> torch.Tensor:
         """Zero LSTM state [2, num_layers, batch_size, rnn_hidden_dim] on the module's device."""

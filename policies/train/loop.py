@@ -107,6 +107,8 @@ class NavRunner(OnPolicyRunner):
             self.alg.compute_returns(obs)
         self._obs = obs
         collected = time.perf_counter()
+        if hasattr(self.alg, "decay_learning_rate"):
+            self.alg.decay_learning_rate(self.current_learning_iteration, self._total_iterations)
         losses = self.alg.update()
         updated = time.perf_counter()
         self.current_learning_iteration += 1

@@ -21,7 +21,10 @@ from tensordict import TensorDict
 
 from policies.errors import ConfigError
 
-__all__ = ["CAUSES", "SharedEncoderPPO", "TrainingError", "check_finite", "check_observations"]
+DDPPO_FIELDS = ("normalize_advantage", "half_squared_value_loss", "adam_eps")
+"""``PPOConfig`` fields rsl-rl's PPO does not take: applied here (DD-PPO's internals)."""
+
+__all__ = ["CAUSES", "DDPPO_FIELDS", "SharedEncoderPPO", "TrainingError", "check_finite", "check_observations"]
 
 CAUSES = {
     "depth": "the depth sensor (a ray hitting nothing, a degenerate mesh, normalization by zero range)",
@@ -70,9 +73,11 @@ def _check_gradients(optimizer: torch.optim.Optimizer, args: tuple, kwargs: dict
 class SharedEncoderPPO(PPO):
     """rsl-rl PPO over one actor-critic network: a ``DepthLSTMModel`` and its ``SharedCritic`` view.
 
-    Only construction differs from rsl-rl: the critic is built from the actor (so the optimizer
-    holds each parameter once and clipping covers the whole network), the observation sets of actor
-    and critic must agree, and the optimizer refuses steps on non-finite gradients.
+    What differs from rsl-rl: the critic is built from the actor (so the optimizer holds each
+    parameter once and clipping covers the whole network), the observation sets of actor and critic
+    must agree, the optimizer refuses steps on non-finite gradients, and DD-PPO's internals are
+    available (:data:`DDPPO_FIELDS`: unstandardized advantages, the value loss's 0.5, Adam's
+    epsilon; the "linear" learning-rate schedule through :meth:`decay_learning_rate`).
     """
 
     @staticmethod
@@ -80,6 +85,12 @@ class SharedEncoderPPO(PPO):
         """Build from the runner dict (see ``TrainConfig.to_rsl_rl_dict``); ``cfg["actor"]`` may hold
         an ``image_augment`` object, passed on as is (not copied)."""
         alg_class, alg_cfg = resolve_class(cfg["algorithm"])
+        own = {key: alg_cfg.pop(key) for key in DDPPO_FIELDS if key in alg_cfg}
+        schedule = alg_cfg.get("schedule", "fixed")
+        if schedule == "linear":  # rsl-rl knows fixed and adaptive; NavRunner decays the rate itself
+            alg_cfg["schedule"] = "fixed"
+        if own.get("half_squared_value_loss", False):  # habitat: coef x 0.5 x squared error
+            alg_cfg["value_loss_coef"] = 0.5 * alg_cfg.get("value_loss_coef", 1.0)
         actor_cfg = dict(cfg["actor"])
         actor_class = resolve_callable(actor_cfg.pop("class_name"))
         critic_class = resolve_callable(cfg["critic"]["class_name"])
@@ -95,8 +106,26 @@ class SharedEncoderPPO(PPO):
         critic = critic_class(actor)
         storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
         alg = alg_class(actor, critic, storage, device=device, **alg_cfg, multi_gpu_cfg=cfg["multi_gpu"])
+        if "adam_eps" in own:  # the critic holds no parameters: the actor's are the whole network
+            alg.optimizer = torch.optim.Adam(actor.parameters(), lr=alg.learning_rate, eps=own["adam_eps"])
         alg.optimizer.register_step_pre_hook(_check_gradients)
+        alg.normalize_advantage = own.get("normalize_advantage", True)
+        alg.lr_schedule, alg.base_learning_rate = schedule, alg.learning_rate
         return alg
+
+    def compute_returns(self, obs: TensorDict) -> None:
+        """rsl-rl's GAE returns; the advantages standardized only with ``normalize_advantage``."""
+        super().compute_returns(obs)
+        if not self.normalize_advantage and not self.normalize_advantage_per_mini_batch:
+            self.storage.advantages = self.storage.returns - self.storage.values
+
+    def decay_learning_rate(self, done: int, total: int) -> None:
+        """The "linear" schedule: the rate for the update after ``done`` of ``total``, ``base * (1 - done / total)``."""
+        if self.lr_schedule != "linear":
+            return
+        self.learning_rate = self.base_learning_rate * max(0.0, 1.0 - done / max(total, 1))
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.learning_rate
 
     def update(self) -> dict[str, float]:
         """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip."""
