@@ -361,6 +361,7 @@ def preset_defaults(preset: str) -> dict:
     values = {**copy.deepcopy(PRESETS[preset]["run"]), "train": copy.deepcopy(PRESETS[preset]["train"])}
     if values["workers"] is None:
         values["workers"] = min(os.cpu_count() or 1, values["train"]["num_envs"])
+    values["preset"] = preset
     values["train"]["model"] = {"preset": preset}  # the sizes and action settings follow from it
     return values
 

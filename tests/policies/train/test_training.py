@@ -405,3 +405,54 @@ def test_two_gloo_processes_keep_identical_parameters(tmp_path):
     ).alg.actor.state_dict()
     assert any(not torch.equal(initial[k], v) for k, v in ranks[0]["params"].items())
     assert latest_checkpoint(tmp_path / "run").name == "model_0001.pt"
+
+
+# ----- DD-PPO's internals (the paper preset) and the cpu preset's departures -----
+def test_the_default_ppo_is_ddppos_not_rsl_rls(tmp_path):
+    cfg = tiny_config(tmp_path)
+    assert (cfg.ppo.normalize_advantage, cfg.ppo.half_squared_value_loss, cfg.ppo.adam_eps) == (False, True, 1e-5)
+    runner = build_runner(tiny_env(cfg), cfg)
+    alg = runner.alg
+    assert alg.optimizer.defaults["eps"] == 1e-5 and alg.optimizer.defaults["lr"] == cfg.ppo.learning_rate
+    assert alg.value_loss_coef == pytest.approx(0.5 * 0.5)  # habitat: coef 0.5 x 0.5 x squared error
+    assert sum(len(g["params"]) for g in alg.optimizer.param_groups) == len(list(alg.actor.parameters()))
+    runner.start(1)
+    runner.run_iteration()
+    storage = alg.storage
+    torch.testing.assert_close(storage.advantages, storage.returns - storage.values)  # not standardized
+    assert abs(float(storage.advantages.std()) - 1.0) > 1e-3
+
+
+def test_rsl_rl_internals_on_request_standardize_the_advantages(tmp_path):
+    ppo = {"num_steps_per_env": 8, "normalize_advantage": True, "half_squared_value_loss": False, "adam_eps": 1e-8}
+    cfg = tiny_config(tmp_path, ppo=ppo)
+    runner = build_runner(tiny_env(cfg), cfg)
+    runner.start(1)
+    runner.run_iteration()
+    advantages = runner.alg.storage.advantages
+    assert float(advantages.mean()) == pytest.approx(0.0, abs=1e-5) and float(advantages.std()) == pytest.approx(1.0)
+    assert runner.alg.value_loss_coef == 0.5 and runner.alg.optimizer.defaults["eps"] == 1e-8
+
+
+def test_the_linear_schedule_decays_the_learning_rate_to_zero_over_the_run(tmp_path):
+    cfg = tiny_config(tmp_path, updates=4, ppo={"num_steps_per_env": 8, "schedule": "linear"})
+    runner = build_runner(tiny_env(cfg), cfg)
+    runner.start(4)
+    seen = []
+    for _ in range(4):
+        runner.run_iteration()
+        seen.append(runner.alg.optimizer.param_groups[0]["lr"])  # the rate the update just used
+    base = cfg.ppo.learning_rate
+    assert seen == pytest.approx([base, base * 0.75, base * 0.5, base * 0.25])
+    assert runner.alg.learning_rate == pytest.approx(base * 0.25)
+
+
+def test_the_cpu_preset_names_its_departures_from_the_paper():
+    from policies.config import RunConfig, preset_defaults
+
+    cpu = RunConfig.from_dict(preset_defaults("cpu")).train
+    paper = RunConfig.from_dict(preset_defaults("paper")).train
+    assert (cpu.model.action_mean, cpu.model.init_std) == ("tanh", 0.5)
+    assert (paper.model.action_mean, paper.model.init_std) == ("linear", 1.0)
+    assert cpu.ppo.normalize_advantage and not paper.ppo.normalize_advantage
+    assert paper.ppo == PPOConfig()  # the paper preset is DD-PPO's PPO unchanged
