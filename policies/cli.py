@@ -92,6 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--precision", help="encoder arithmetic: fp32 (default), bf16, or auto (bf16 where the device has it natively)"
     )
+    p.add_argument(
+        "--aux",
+        help="auxiliary tasks beyond the paper, comma-separated: inverse_dynamics, cpca (default none)",
+    )
     p.add_argument("--checkpoint-every", type=_int_at_least(1), help="updates between checkpoints (cpu 10, paper 50)")
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
     p.add_argument("--data-dir", help="generated scenes and navmesh caches (default runs/data)")
@@ -182,6 +186,8 @@ def run_config_of(args: argparse.Namespace):
         overrides["train"]["model"] = {"preset": args.preset}
     if getattr(args, "precision", None) is not None:
         overrides["train"].setdefault("model", {})["precision"] = args.precision
+    if getattr(args, "aux", None) is not None:
+        overrides["train"].setdefault("model", {})["aux"] = args.aux
     merged = merge(merge(preset_defaults(preset), base), overrides)
     try:
         config = RunConfig.from_dict(merged)

@@ -48,6 +48,9 @@ from policies.errors import ConfigError
 from scenekit.seeding import derive_seed
 from scenekit.settings import check_int, checked_keys
 
+AUX_TASKS = ("inverse_dynamics", "cpca")
+"""Auxiliary tasks ``ModelConfig.aux`` may name (:mod:`policies.models.auxiliary`)."""
+
 ACTION_MEANS = ("linear", "tanh")
 """Valid ``ModelConfig.action_mean`` values."""
 
@@ -190,6 +193,9 @@ class ModelConfig:
     init_std : initial action standard deviation (actions in [-1, 1]), > 0 (paper preset 1.0).
     action_mean : "linear" (the paper's: the actor head's output is the Gaussian's mean) or "tanh"
         (the mean is ``tanh`` of it, so it stays inside the [-1, 1] action box the env clips to).
+    aux : opt-in auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated:
+        "inverse_dynamics", "cpca" (:mod:`policies.models.auxiliary`); default "" (none, the paper's).
+    aux_coef : weight of each auxiliary loss in the PPO loss, > 0, default 0.1.
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
         (``bench/train_throughput.py`` measures the gain on a machine).
@@ -204,6 +210,8 @@ class ModelConfig:
     rnn_num_layers: int | None = None
     init_std: float | None = None
     action_mean: str | None = None
+    aux: str = ""
+    aux_coef: float = 0.1
     precision: str = "fp32"
 
     def __post_init__(self) -> None:
@@ -219,6 +227,15 @@ class ModelConfig:
             _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
+        _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
+        names = [part.strip() for part in self.aux.split(",") if part.strip() and part.strip() != "none"]
+        _expect(
+            self,
+            "aux",
+            set(names) <= set(AUX_TASKS) and len(set(names)) == len(names),
+            f"comma-separated names of {list(AUX_TASKS)}, each once, or ''",
+        )
+        self.aux = ",".join(names)
 
     def model_kwargs(self) -> dict:
         """Constructor arguments of :class:`policies.models.DepthLSTMModel` (all but ``preset``)."""

@@ -51,11 +51,14 @@ from typing import Iterator, Protocol, Sequence
 import torch
 from rsl_rl.modules import RNN, HiddenState
 from rsl_rl.modules.distribution import GaussianDistribution
+from rsl_rl.utils import unpad_trajectories
 from tensordict import TensorDict
 from torch import nn
 
 from policies.config import ACTION_MEANS, PRECISIONS
+from policies.models.auxiliary import AuxiliaryLosses, attach, parse_aux
 from policies.models.encoders import ModelError, build_encoder
+from scenekit.seeding import derive_seed
 
 
 class ImageAugment(Protocol):
@@ -92,6 +95,8 @@ class DepthLSTMModel(nn.Module):
     rnn_hidden_dim, rnn_num_layers : LSTM size.
     init_std : initial action standard deviation (> 0), learned in log space.
     action_mean : "linear" (the head's output is the mean) or "tanh" (the mean stays in [-1, 1]).
+    aux : auxiliary tasks, comma-separated names of :data:`policies.models.auxiliary.AUX_TASKS`
+        ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each.
     seed : seed of the generator for the action noise.
     image_augment : sizes the encoder (its ``output_shape``) and, under ``model.eval()``, transforms the
         frames deterministically (e.g. the center crop). In training mode the frames must already be
@@ -114,6 +119,8 @@ class DepthLSTMModel(nn.Module):
         rnn_num_layers: int = 2,
         init_std: float = 1.0,
         action_mean: str = "linear",
+        aux: str = "",
+        aux_coef: float = 0.1,
         seed: int = 0,
         image_augment: ImageAugment | None = None,
         precision: str = "fp32",
@@ -163,6 +170,13 @@ class DepthLSTMModel(nn.Module):
 
         self.seed = int(seed)
         self._generator: torch.Generator | None = None
+        self._aux_generator: torch.Generator | None = None
+        self._aux_loss: torch.Tensor | None = None
+        try:
+            tasks = parse_aux(aux)
+        except ValueError as error:
+            raise ModelError(str(error)) from None
+        self.aux = AuxiliaryLosses(tasks, rnn_hidden_dim, visual_features, output_dim, aux_coef) if tasks else None
         self._pending_value: tuple[TensorDict, torch.Tensor | None, torch.Tensor] | None = None
 
     # ----- forward passes -----
@@ -187,8 +201,11 @@ class DepthLSTMModel(nn.Module):
         -------
         ``[B, output_dim]`` (or ``[T, num_envs, output_dim]`` for a batch) actions.
         """
+        self._aux_loss = None
         latent = self._latent(obs, masks, hidden_state)
         mean = self.mean_of(self.actor_head(latent))
+        if self._aux_loss is not None:  # joins PPO's loss through the mean's backward pass
+            mean = attach(mean, self._aux_loss)
         self._pending_value = (obs, masks, self.critic_head(latent))
         if not stochastic_output:
             return mean
@@ -266,7 +283,17 @@ class DepthLSTMModel(nn.Module):
         visual = valid.new_zeros(*masks.shape, valid.shape[-1])
         visual[masks] = valid
         state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
-        return self.rnn(torch.cat([visual, self.state_fc(state)], dim=-1), masks, hidden_state)
+        if hidden_state is None:
+            raise ModelError("an update batch (masks given) needs the hidden states of its trajectories")
+        padded, _ = self.rnn.rnn(torch.cat([visual, self.state_fc(state)], dim=-1), hidden_state)  # [T, traj, H]
+        if self.aux is not None and torch.is_grad_enabled():
+            self._aux_loss = self.aux(padded, visual, state, masks, self._aux_generator_on(padded.device))
+        return unpad_trajectories(padded, masks)
+
+    def _aux_generator_on(self, device: torch.device) -> torch.Generator:
+        if self._aux_generator is None or self._aux_generator.device != device:
+            self._aux_generator = torch.Generator(device=device).manual_seed(derive_seed(self.seed, 1))
+        return self._aux_generator
 
     def _generator_on(self, device: torch.device) -> torch.Generator:
         if self._generator is None or self._generator.device != device:
@@ -274,9 +301,9 @@ class DepthLSTMModel(nn.Module):
         return self._generator
 
     def reseed(self, seed: int) -> None:
-        """Restart the augmentation / action-noise generator from ``seed``."""
+        """Restart the action-noise generator (and the auxiliary tasks' negatives) from ``seed``."""
         self.seed = int(seed)
-        self._generator = None
+        self._generator = self._aux_generator = None
 
     # ----- rsl-rl model interface -----
     def train(self, mode: bool = True) -> "DepthLSTMModel":

@@ -128,7 +128,12 @@ class SharedEncoderPPO(PPO):
             group["lr"] = self.learning_rate
 
     def update(self) -> dict[str, float]:
-        """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip."""
+        """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip; the
+        losses include ``aux_<task>`` when the network trains auxiliary tasks."""
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*empty generator, no gradient clipping", category=UserWarning)
-            return super().update()
+            losses = super().update()
+        aux = getattr(self.actor, "aux", None)
+        if aux is not None:  # the auxiliary tasks' losses on the update's last minibatch
+            losses.update({f"aux_{name}": value for name, value in aux.last.items()})
+        return losses

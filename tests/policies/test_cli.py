@@ -55,6 +55,7 @@ TRAIN_ERRORS = [
     (["--augment", "dyn:6+blur"], "'blur' is not an operator"),
     (["--augment", "dyn:six"], "needs a pedestrian count"),
     (["--preset", "gpu"], "unknown preset 'gpu'; valid presets: cpu, paper"),
+    (["--aux", "cpc"], "ModelConfig.aux: expected comma-separated names of ['inverse_dynamics', 'cpca']"),
     (["--steps", "0"], "expected a positive whole number of steps"),
     (["--steps=-5e6"], "expected a positive whole number of steps"),
     (["--steps", "many"], "expected a number of steps"),

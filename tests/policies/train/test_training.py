@@ -447,6 +447,21 @@ def test_the_linear_schedule_decays_the_learning_rate_to_zero_over_the_run(tmp_p
     assert runner.alg.learning_rate == pytest.approx(base * 0.25)
 
 
+def test_auxiliary_tasks_train_with_ppo_and_report_their_losses(tmp_path):
+    model = {**TINY_MODEL, "aux": "inverse_dynamics,cpca"}
+    cfg = tiny_config(tmp_path, model=model)
+    recorder = Recorder()
+    runner = train(tiny_env(cfg), cfg, callbacks=[recorder])
+    losses = recorder.stats[-1].losses
+    assert {"aux_inverse_dynamics", "aux_cpca"} <= set(losses) and all(math.isfinite(v) for v in losses.values())
+    head = runner.alg.actor.aux.heads["inverse_dynamics"].net[0].weight
+    fresh = build_runner(tiny_env(cfg), cfg).alg.actor.aux.heads["inverse_dynamics"].net[0].weight
+    assert not torch.equal(head, fresh)  # the optimizer stepped the auxiliary heads
+    plain = Recorder()
+    train(tiny_env(cfg), tiny_config(tmp_path, out_dir=str(tmp_path / "plain")), callbacks=[plain])
+    assert not any(key.startswith("aux_") for key in plain.stats[-1].losses)  # off by default
+
+
 def test_the_cpu_preset_names_its_departures_from_the_paper():
     from policies.config import RunConfig, preset_defaults
 
