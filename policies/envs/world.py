@@ -42,32 +42,11 @@ import numpy as np
 
 from policies.envs.proxy import (
     CollisionProxy,
-    CollisionProxyError,
-    blocked_cells,
-    build_collision_proxy,
-    island_floor,
-    island_reach,
-    merge_rectangles,
-    obstacle_cells,
 )
 from scenekit.robot import LOCOBOT
 from scenekit.settings import check_int, check_real
 
-__all__ = [
-    "WorldError",
-    "CollisionProxyError",
-    "WorldSettings",
-    "pybullet_client",
-    "proxy_boxes",
-    "World",
-    "CollisionProxy",
-    "build_collision_proxy",
-    "island_floor",
-    "obstacle_cells",
-    "island_reach",
-    "blocked_cells",
-    "merge_rectangles",
-]
+__all__ = ["World", "WorldError", "WorldSettings", "disconnect_client", "proxy_boxes", "pybullet_client"]
 
 
 def disconnect_client(owner) -> None:

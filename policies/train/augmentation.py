@@ -20,10 +20,12 @@ import copy
 import torch
 from tensordict import TensorDict
 
+from policies.train.wrapper import VecEnvWrapper
+
 __all__ = ["AugmentedObservations"]
 
 
-class AugmentedObservations:
+class AugmentedObservations(VecEnvWrapper):
     """A VecEnv wrapper that augments the image group of every observation it hands out.
 
     Parameters
@@ -41,7 +43,7 @@ class AugmentedObservations:
     def __init__(self, env, image_augment, seed: int, group: str = "depth") -> None:
         augment = copy.deepcopy(image_augment)
         augment.train(True)
-        self.__dict__.update(env=env, augment=augment, group=group, generator=None, device=None)
+        super().__init__(env, augment=augment, group=group, generator=None)
         self.reseed(seed)
         raw = env.get_observations()
         self.__dict__.update(_raw=raw, _obs=self._augmented(raw))
@@ -73,12 +75,3 @@ class AugmentedObservations:
         self.__dict__["_raw"] = obs
         self.__dict__["_obs"] = self._augmented(obs)
         return self._obs, rewards, dones, extras
-
-    def __getattr__(self, name: str):
-        return getattr(self.env, name)
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in self.__dict__:
-            self.__dict__[name] = value
-        else:  # e.g. episode_length_buf: the wrapped env's
-            setattr(self.env, name, value)

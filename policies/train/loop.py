@@ -27,6 +27,7 @@ from policies.models import ImageAugment, export_policy
 from policies.train.augmentation import AugmentedObservations
 from policies.train.distributed import Distributed
 from policies.train.ppo import check_finite, check_observations
+from policies.train.wrapper import VecEnvWrapper
 from scenekit.seeding import augment_seed
 
 __all__ = ["IterationCallback", "IterationStats", "NavRunner", "PhaseThreads", "build_runner"]
@@ -265,7 +266,7 @@ def build_runner(
         return NavRunner(env, runner_cfg, None if log_dir is None else str(log_dir), device)
 
 
-class PhaseThreads:
+class PhaseThreads(VecEnvWrapper):
     """A VecEnv wrapper that gives the learner ``collect`` torch threads during rollouts and ``update``
     threads during the PPO update.
 
@@ -277,7 +278,7 @@ class PhaseThreads:
     """
 
     def __init__(self, env, steps_per_rollout: int, collect: int, update: int) -> None:
-        self.__dict__.update(env=env, steps=int(steps_per_rollout), collect=int(collect), update=int(update), done=0)
+        super().__init__(env, steps=int(steps_per_rollout), collect=int(collect), update=int(update), done=0)
 
     def step(self, actions):
         if self.done == 0:
@@ -291,15 +292,3 @@ class PhaseThreads:
         if self.done == self.steps:
             self.done = 0
             torch.set_num_threads(self.update)
-
-    def get_observations(self):
-        return self.env.get_observations()
-
-    def __getattr__(self, name: str):
-        return getattr(self.env, name)
-
-    def __setattr__(self, name: str, value) -> None:
-        if name in self.__dict__:
-            self.__dict__[name] = value
-        else:  # e.g. episode_length_buf: the wrapped env's
-            setattr(self.env, name, value)

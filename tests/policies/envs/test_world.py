@@ -8,17 +8,15 @@ import numpy as np
 import pytest
 import trimesh
 
-from policies.envs.world import (
+from policies.envs.proxy import (
     CollisionProxy,
     CollisionProxyError,
-    World,
-    WorldError,
-    WorldSettings,
     build_collision_proxy,
     island_floor,
     merge_rectangles,
     obstacle_cells,
 )
+from policies.envs.world import World, WorldError, WorldSettings
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
 
