@@ -163,6 +163,39 @@ def plot_learning_curve(
 
 
 # ----- metric tables -----
+def plot_learning_curves(runs: Mapping[str, str | Path], out_png: str | Path, title: str = "") -> Path:
+    """Training success (smoothed) of several runs against environment steps, one line each, as a PNG.
+
+    ``runs``: label -> run folder (``progress.csv`` or ``tensorboard/``), e.g. the seeds of a
+    variant or the variants of an ablation at equal steps.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not runs:
+        raise ReportError("plot_learning_curves: no runs given")
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    for label, run_dir in runs.items():
+        series = read_progress(run_dir)
+        x = series.get("env_steps", series["iteration"])
+        if "success" in series and np.isfinite(series["success"]).any():
+            ax.plot(x, smooth(series["success"], max(1, len(x) // 20)), label=label)
+    ax.set_xlabel("environment steps")
+    ax.set_ylabel("train success (smoothed)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    out_png = Path(out_png)
+    out_png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_png)
+    plt.close(fig)
+    return out_png
+
+
 def metrics_table(
     rows: Mapping[str, Mapping[str, Mapping[str, float]]], episodes: Mapping[str, int] | None = None
 ) -> str:

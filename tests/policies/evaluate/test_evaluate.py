@@ -16,8 +16,10 @@ from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_sc
 from policies.errors import ConfigError
 from policies.evaluate import PolicySpec, evaluate, select_checkpoint, summarize
 from policies.evaluate.report import (
+    ReportError,
     metrics_table,
     plot_learning_curve,
+    plot_learning_curves,
     read_progress,
     write_comparison_report,
 )
@@ -249,6 +251,10 @@ def test_learning_curve_from_progress_csv_and_from_tensorboard(tmp_path):
     series = read_progress(tmp_path / "b")
     assert series["success"].tolist() == [0, 0.25, 0.5, 0.75] and series["iteration"].tolist() == [1, 2, 3, 4]
     assert plot_learning_curve(tmp_path / "b", tmp_path / "b.png").is_file()
+    both = plot_learning_curves({"seed 0": tmp_path / "a", "seed 1": tmp_path / "b"}, tmp_path / "both.png")
+    assert both.stat().st_size > 1000
+    with pytest.raises(ReportError, match="no runs"):
+        plot_learning_curves({}, tmp_path / "none.png")
 
 
 def test_comparison_report_holds_the_table_and_relative_images(tmp_path):
