@@ -13,7 +13,7 @@ import contextlib
 import io
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Mapping, Protocol
 
@@ -46,6 +46,8 @@ class IterationStats:
     losses : rsl-rl's mean losses ("value", "surrogate", "entropy").
     mean_return : mean return of the episodes that ended in this rollout (this process), or None.
     episode : per-key mean of ``extras["log"]`` over this rollout (e.g. "success"), this process.
+    diagnostics : :func:`policies.train.diagnostics.rollout_diagnostics` of this rollout (action std,
+        saturation, stop probability near the goal, explained variance), this process.
     """
 
     iteration: int
@@ -57,6 +59,7 @@ class IterationStats:
     losses: dict[str, float]
     mean_return: float | None
     episode: dict[str, float]
+    diagnostics: dict[str, float] = field(default_factory=dict)
 
 
 class IterationCallback(Protocol):
@@ -128,6 +131,10 @@ class NavRunner(OnPolicyRunner):
                 rnd_weight=None,
             )
         steps = self.cfg["num_steps_per_env"] * self.env.num_envs * self.gpu_world_size
+        diagnostics = dict(getattr(self.alg, "diagnostics", {}))
+        if self.logger.writer is not None:
+            for key, value in diagnostics.items():
+                self.logger.writer.add_scalar(f"Diagnostics/{key}", value, self.current_learning_iteration)
         return IterationStats(
             iteration=self.current_learning_iteration,
             total_iterations=self._total_iterations,
@@ -138,6 +145,7 @@ class NavRunner(OnPolicyRunner):
             losses=losses,
             mean_return=episodes.mean_return(),
             episode=episodes.means(),
+            diagnostics=diagnostics,
         )
 
     def learn(self, num_learning_iterations: int, init_at_random_ep_len: bool = False) -> None:

@@ -20,6 +20,7 @@ from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
 from tensordict import TensorDict
 
 from policies.errors import ConfigError
+from policies.train.diagnostics import rollout_diagnostics
 
 DDPPO_FIELDS = ("normalize_advantage", "half_squared_value_loss", "adam_eps")
 """``PPOConfig`` fields rsl-rl's PPO does not take: applied here (DD-PPO's internals)."""
@@ -130,6 +131,7 @@ class SharedEncoderPPO(PPO):
     def update(self) -> dict[str, float]:
         """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip; the
         losses include ``aux_<task>`` when the network trains auxiliary tasks."""
+        self.diagnostics = rollout_diagnostics(self.storage)  # before the update (it reuses the storage)
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message=".*empty generator, no gradient clipping", category=UserWarning)
             losses = super().update()

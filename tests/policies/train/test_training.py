@@ -471,3 +471,25 @@ def test_the_cpu_preset_names_its_departures_from_the_paper():
     assert (paper.model.action_mean, paper.model.init_std) == ("linear", 1.0)
     assert cpu.ppo.normalize_advantage and not paper.ppo.normalize_advantage
     assert paper.ppo == PPOConfig()  # the paper preset is DD-PPO's PPO unchanged
+
+
+def test_rollout_diagnostics_report_std_saturation_and_the_stop_probability(tmp_path):
+    from policies.train.diagnostics import rollout_diagnostics
+
+    cfg = tiny_config(tmp_path)
+    recorder = Recorder()
+    train(tiny_env(cfg), cfg, callbacks=[recorder])
+    figures = recorder.stats[-1].diagnostics
+    assert {"std_linear", "mean_saturated", "p_stop", "explained_variance"} <= set(figures)
+    sigma = min(figures["std_linear"], figures["std_angular"])  # the cpu preset starts at 0.5
+    assert 0 < figures["p_stop"] <= 1.05 * math.erf(0.1 / (sigma * 2**0.5)) ** 2  # at most P(|N(0, s)| < 0.1)^2
+
+    class Storage:  # two steps, one env: mean in the stop box at the goal, saturated far away
+        distribution_params = (torch.tensor([[[0.0, 0.0]], [[2.0, 0.0]]]), torch.full((2, 1, 2), 0.1))
+        observations = {"state": torch.tensor([[[0.1, 1, 0, 0, 0]], [[5.0, 1, 0, 0, 0]]])}
+        returns, values = torch.tensor([[[1.0]], [[0.0]]]), torch.tensor([[[1.0]], [[0.0]]])
+
+    figures = rollout_diagnostics(Storage())
+    assert figures["mean_saturated"] == 0.5 and figures["near_goal_share"] == 0.5
+    assert figures["mean_stops_near_goal"] == 1.0 and figures["explained_variance"] == 1.0
+    assert figures["p_stop_near_goal"] == pytest.approx((torch.erf(torch.tensor(1 / 2**0.5)).item()) ** 2)
