@@ -76,11 +76,11 @@ PRESETS = {
             "visual_features": 256,
             "rnn_hidden_dim": 256,
             "rnn_num_layers": 1,
-            # departs from the paper (issue 13's diagnosis): Adam moves the log-std by at most about the
-            # learning rate per step, so from 1.0 it cannot shrink within a CPU budget and the mean
-            # escapes the [-1, 1] box instead (bang-bang actions, stop never sampled near the goal)
-            "init_std": 0.5,
-            "action_mean": "tanh",
+            # the paper's action head. Measured against it at equal steps (1.3M, seed 0, README
+            # "Learning recipe"): a tanh mean with init std 0.5 (0.45 vs 0.63 val1 success) and
+            # habitat's head (tanh mean, state-dependent std) both learned slower
+            "init_std": 1.0,
+            "action_mean": "linear",
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {

@@ -467,7 +467,7 @@ def test_the_cpu_preset_names_its_departures_from_the_paper():
 
     cpu = RunConfig.from_dict(preset_defaults("cpu")).train
     paper = RunConfig.from_dict(preset_defaults("paper")).train
-    assert (cpu.model.action_mean, cpu.model.init_std) == ("tanh", 0.5)
+    assert (cpu.model.action_mean, cpu.model.init_std) == (paper.model.action_mean, paper.model.init_std)
     assert (paper.model.action_mean, paper.model.init_std) == ("linear", 1.0)
     assert cpu.ppo.normalize_advantage and not paper.ppo.normalize_advantage
     assert paper.ppo == PPOConfig()  # the paper preset is DD-PPO's PPO unchanged
