@@ -154,6 +154,13 @@ def plot_learning_curve(
     if handles:
         ax.legend(handles, labels, loc="upper left", fontsize=8)
     ax.set_title(title or Path(run_dir).name)
+    return _save(fig, out_png)
+
+
+def _save(fig, out_png: str | Path) -> Path:
+    """Write ``fig`` to ``out_png`` (folders made) and close it."""
+    import matplotlib.pyplot as plt
+
     fig.tight_layout()
     out_png = Path(out_png)
     out_png.parent.mkdir(parents=True, exist_ok=True)
@@ -162,7 +169,6 @@ def plot_learning_curve(
     return out_png
 
 
-# ----- metric tables -----
 def plot_learning_curves(runs: Mapping[str, str | Path], out_png: str | Path, title: str = "") -> Path:
     """Training success (smoothed) of several runs against environment steps, one line each, as a PNG.
 
@@ -188,14 +194,10 @@ def plot_learning_curves(runs: Mapping[str, str | Path], out_png: str | Path, ti
     ax.grid(alpha=0.3)
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title)
-    fig.tight_layout()
-    out_png = Path(out_png)
-    out_png.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_png)
-    plt.close(fig)
-    return out_png
+    return _save(fig, out_png)
 
 
+# ----- metric tables -----
 def metrics_table(
     rows: Mapping[str, Mapping[str, Mapping[str, float]]], episodes: Mapping[str, int] | None = None
 ) -> str:
