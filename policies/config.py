@@ -51,6 +51,18 @@ from scenekit.settings import check_int, checked_keys
 AUX_TASKS = ("inverse_dynamics", "cpca")
 """Auxiliary tasks ``ModelConfig.aux`` may name (:mod:`policies.models.auxiliary`)."""
 
+
+def parse_aux(spec: str) -> tuple[str, ...]:
+    """The task names of a comma-separated ``spec`` ("" or "none": no task); ValueError names a bad one."""
+    names = tuple(part.strip() for part in spec.split(",") if part.strip() and part.strip() != "none")
+    for name in names:
+        if name not in AUX_TASKS:
+            raise ValueError(f"unknown auxiliary task {name!r}; valid: {', '.join(AUX_TASKS)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"auxiliary task named twice in {spec!r}")
+    return names
+
+
 ACTION_MEANS = ("linear", "tanh")
 """Valid ``ModelConfig.action_mean`` values."""
 
@@ -228,13 +240,11 @@ class ModelConfig:
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
         _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
-        names = [part.strip() for part in self.aux.split(",") if part.strip() and part.strip() != "none"]
-        _expect(
-            self,
-            "aux",
-            set(names) <= set(AUX_TASKS) and len(set(names)) == len(names),
-            f"comma-separated names of {list(AUX_TASKS)}, each once, or ''",
-        )
+        try:
+            names = parse_aux(self.aux)
+        except ValueError:
+            names = None
+        _expect(self, "aux", names is not None, f"comma-separated names of {list(AUX_TASKS)}, each once, or ''")
         self.aux = ",".join(names)
 
     def model_kwargs(self) -> dict:

@@ -19,6 +19,7 @@ from scenekit.episodes import (
     load_episodes,
     save_episodes,
 )
+from scenekit.lazy import lazy_exports
 from scenekit.navmesh import NavMesh, NavMeshError, NavMeshSettings, build_navmesh
 from scenekit.procgen import DatasetCardError, FloorPlanError, ProcgenError
 from scenekit.robot import LOCOBOT, RobotError, RobotSpec
@@ -59,10 +60,4 @@ _LAZY = {
     "ActorSet": "scenekit.render.actors",
 }
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'scenekit' has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)

@@ -13,6 +13,8 @@ Names are imported on first use, so ``policies.envs.tasks`` or ``policies.envs.s
 without pybullet or open3d.
 """
 
+from scenekit.lazy import lazy_exports
+
 _LAZY = {
     "NavEnv": "policies.envs.nav_env",
     "NavEnvConfig": "policies.envs.config",
@@ -25,10 +27,4 @@ _LAZY = {
 }
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)

@@ -10,6 +10,8 @@
 Names are imported on first use.
 """
 
+from scenekit.lazy import lazy_exports
+
 _LAZY = {
     "EvalRequest": "policies.evaluate.request",
     "pick_checkpoint": "policies.evaluate.request",
@@ -39,10 +41,4 @@ _LAZY = {
 }
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)

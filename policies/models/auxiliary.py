@@ -27,20 +27,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from policies.config import AUX_TASKS
+from policies.config import AUX_TASKS, parse_aux
 
 __all__ = ["AUX_TASKS", "ActionConditionedCPC", "AuxiliaryLosses", "InverseDynamics", "attach", "parse_aux"]
-
-
-def parse_aux(spec: str) -> tuple[str, ...]:
-    """The task names of a comma-separated ``spec`` ("" or "none": no task); ValueError names a bad one."""
-    names = tuple(part.strip() for part in spec.split(",") if part.strip() and part.strip() != "none")
-    for name in names:
-        if name not in AUX_TASKS:
-            raise ValueError(f"unknown auxiliary task {name!r}; valid: {', '.join(AUX_TASKS)}")
-    if len(set(names)) != len(names):
-        raise ValueError(f"auxiliary task named twice in {spec!r}")
-    return names
 
 
 class InverseDynamics(nn.Module):

@@ -14,6 +14,8 @@ Settings are :mod:`policies.config`'s dataclasses. Names are imported on first u
 ``policies.train.checkpoints`` or ``policies.train.callbacks`` does not import torch or rsl-rl).
 """
 
+from scenekit.lazy import lazy_exports
+
 _LAZY = {
     "PROGRESS_COLUMNS": "policies.train.callbacks",
     "PedestrianCurriculum": "policies.train.callbacks",
@@ -41,10 +43,4 @@ _LAZY = {
 }
 __all__ = sorted(_LAZY)
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+__getattr__ = lazy_exports(__name__, _LAZY)
