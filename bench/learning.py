@@ -78,31 +78,39 @@ def main() -> int:
     parser.add_argument(
         "--precision", default="fp32", help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto"
     )
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a run-config field by its dotted path, the value read as YAML, e.g. "
+        "train.model.stop_prob=0.01 or train.ppo.entropy_coef=0.001 (repeatable; a recipe variant)",
+    )
     args = parser.parse_args()
+    try:
+        variant = dotted_overrides(args.set)
+    except ValueError as error:
+        parser.error(str(error))
 
     started = time.perf_counter()
     out = Path(args.out)
-    config = RunConfig.from_dict(
-        merge(
-            preset_defaults("cpu"),
-            {
-                "scenes": args.scenes,
-                "split": "train",
-                "num_train_scenes": args.train_scenes,
-                "augment": args.augment,
-                "workers": args.workers,
-                "data_dir": args.data_dir,
-                "train": {
-                    "total_steps": args.steps or 10**9,
-                    "num_envs": args.envs,
-                    "seed": args.seed,
-                    "out_dir": str(out),
-                    "checkpoint_every": 5,
-                    "model": {"precision": args.precision},
-                },
-            },
-        )
-    )
+    run = {
+        "scenes": args.scenes,
+        "split": "train",
+        "num_train_scenes": args.train_scenes,
+        "augment": args.augment,
+        "workers": args.workers,
+        "data_dir": args.data_dir,
+        "train": {
+            "total_steps": args.steps or 10**9,
+            "num_envs": args.envs,
+            "seed": args.seed,
+            "out_dir": str(out),
+            "checkpoint_every": 5,
+            "model": {"precision": args.precision},
+        },
+    }
+    config = RunConfig.from_dict(merge(merge(preset_defaults("cpu"), run), variant))
     train_minutes = None
     if args.skip_training:
         if latest_checkpoint(out) is None:
@@ -185,6 +193,27 @@ def main() -> int:
     print(f"wall_minutes: {(time.perf_counter() - started) / 60:.1f}")
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
     return 0
+
+
+def dotted_overrides(assignments: list[str]) -> dict:
+    """``["train.model.stop_prob=0.01", ...]`` -> the nested override dict (values parsed as YAML)."""
+    import yaml
+
+    out: dict = {}
+    for assignment in assignments:
+        key, sep, text = assignment.partition("=")
+        if not sep or not key or any(not part for part in key.split(".")):
+            raise ValueError(
+                f"--set {assignment!r}: expected KEY=VALUE with a dotted KEY, e.g. train.model.stop_prob=0.01"
+            )
+        *parents, leaf = key.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"--set {assignment!r}: {part!r} was set to a value above")
+        node[leaf] = yaml.safe_load(text)
+    return out
 
 
 def split_config(args, config: RunConfig, split: str, episodes_folder: Path):

@@ -93,6 +93,7 @@ PRESETS = {
             # habitat's head (tanh mean, state-dependent std) both learned slower
             "init_std": 1.0,
             "action_mean": "linear",
+            "stop_prob": 0.0,
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {
@@ -113,6 +114,7 @@ PRESETS = {
             "rnn_num_layers": 2,
             "init_std": 1.0,
             "action_mean": "linear",
+            "stop_prob": 0.0,  # the paper's: velocities inside the stop box are the only stop
         },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
@@ -205,6 +207,9 @@ class ModelConfig:
     init_std : initial action standard deviation (actions in [-1, 1]), > 0 (paper preset 1.0).
     action_mean : "linear" (the paper's: the actor head's output is the Gaussian's mean) or "tanh"
         (the mean is ``tanh`` of it, so it stays inside the [-1, 1] action box the env clips to).
+    stop_prob : 0 (the paper's: the agent stops only by velocities inside the stop box) or, beyond the
+        paper, the initial probability in (0, 1) of a learned stop action (a stop logit head; the stop
+        reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
     aux : opt-in auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated:
         "inverse_dynamics", "cpca" (:mod:`policies.models.auxiliary`); default "" (none, the paper's).
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0, default 0.1.
@@ -222,6 +227,7 @@ class ModelConfig:
     rnn_num_layers: int | None = None
     init_std: float | None = None
     action_mean: str | None = None
+    stop_prob: float | None = None
     aux: str = ""
     aux_coef: float = 0.1
     precision: str = "fp32"
@@ -239,6 +245,7 @@ class ModelConfig:
             _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
+        _expect(self, "stop_prob", 0 <= self.stop_prob < 1, "a number in [0, 1)")
         _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
         try:
             names = parse_aux(self.aux)

@@ -5,6 +5,7 @@ Network (the paper's "Network Architecture and Training")::
     depth [B, 1, H, W] -> image augment (training only) -> encoder -> Linear, ReLU ----\\
     state [B, 5] -> Linear, ReLU -------------------------------------------------------+-> LSTM
     LSTM -> actor head (Gaussian mean, learned state-independent std) and critic head (value)
+         -> stop head (logit of a learned stop action; only with ``stop_prob > 0``, beyond the paper)
 
 Encoders (:mod:`policies.models.encoders`): ``"resnet18"`` (paper: DD-PPO half-width ResNet-18 with GroupNorm)
 and ``"nature_cnn"`` (3 convolutions 32-64-64, kernels 8/4/3, strides 4/2/1, for CPU training).
@@ -57,6 +58,7 @@ from torch import nn
 
 from policies.config import ACTION_MEANS, PRECISIONS
 from policies.models.auxiliary import AuxiliaryLosses, attach, parse_aux
+from policies.models.distributions import GaussianStopDistribution, deterministic_stop_action, stop_logit_bias
 from policies.models.encoders import ModelError, build_encoder
 from scenekit.seeding import derive_seed
 
@@ -95,6 +97,9 @@ class DepthLSTMModel(nn.Module):
     rnn_hidden_dim, rnn_num_layers : LSTM size.
     init_std : initial action standard deviation (> 0), learned in log space.
     action_mean : "linear" (the head's output is the mean) or "tanh" (the mean stays in [-1, 1]).
+    stop_prob : 0 (the paper's: the Gaussian's stop box is the only way to stop) or the initial
+        probability, in (0, 1), of a learned stop action (:class:`policies.models.distributions.
+        GaussianStopDistribution`: a stop logit head; the stop reaches the env as zero velocities).
     aux : auxiliary tasks, comma-separated names of :data:`policies.models.auxiliary.AUX_TASKS`
         ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each.
     seed : seed of the generator for the action noise.
@@ -119,6 +124,7 @@ class DepthLSTMModel(nn.Module):
         rnn_num_layers: int = 2,
         init_std: float = 1.0,
         action_mean: str = "linear",
+        stop_prob: float = 0.0,
         aux: str = "",
         aux_coef: float = 0.1,
         seed: int = 0,
@@ -160,13 +166,23 @@ class DepthLSTMModel(nn.Module):
         self.critic_head = nn.Linear(rnn_hidden_dim, 1)
         if not init_std > 0:
             raise ModelError(f"init_std must be > 0, got {init_std}")
-        self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type="log")
+        if not 0 <= stop_prob < 1:
+            raise ModelError(f"stop_prob must be in [0, 1), got {stop_prob}")
+        self.stop_head: nn.Linear | None = None
+        if stop_prob > 0:
+            self.stop_head = nn.Linear(rnn_hidden_dim, 1)
+            self.distribution = GaussianStopDistribution(output_dim, init_std=init_std)
+        else:
+            self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type="log")
         for name, param in self.rnn.rnn.named_parameters():  # DD-PPO: orthogonal LSTM weights, zero biases
             nn.init.orthogonal_(param) if "weight" in name else nn.init.zeros_(param)
         nn.init.orthogonal_(self.actor_head.weight, gain=0.01)
         nn.init.orthogonal_(self.critic_head.weight)
         nn.init.zeros_(self.actor_head.bias)
         nn.init.zeros_(self.critic_head.bias)
+        if self.stop_head is not None:  # starts near stop_prob everywhere, like the actor head near its mean 0
+            nn.init.orthogonal_(self.stop_head.weight, gain=0.01)
+            nn.init.constant_(self.stop_head.bias, stop_logit_bias(stop_prob))
 
         self.seed = int(seed)
         self._generator: torch.Generator | None = None
@@ -207,10 +223,16 @@ class DepthLSTMModel(nn.Module):
         if self._aux_loss is not None:  # joins PPO's loss through the mean's backward pass
             mean = attach(mean, self._aux_loss)
         self._pending_value = (obs, masks, self.critic_head(latent))
+        if self.stop_head is None:
+            if not stochastic_output:
+                return mean
+            self.distribution.update(mean)
+            return mean + self.distribution.std * self._draw_noise(mean.shape)
+        stop_logit = self.stop_head(latent)
         if not stochastic_output:
-            return mean
-        self.distribution.update(mean)
-        return mean + self.distribution.std * self._draw_noise(mean.shape)
+            return deterministic_stop_action(mean, stop_logit)
+        self.distribution.update(mean, stop_logit)
+        return self.distribution.sample_with(self._draw_noise(mean.shape), self._draw_uniform(stop_logit.shape))
 
     def mean_of(self, head: torch.Tensor) -> torch.Tensor:
         """The Gaussian's mean from the actor head's output: itself, or its ``tanh`` (``action_mean``)."""
@@ -220,6 +242,13 @@ class DepthLSTMModel(nn.Module):
         """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""
         weight = self.actor_head.weight
         return torch.randn(
+            tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype
+        )
+
+    def _draw_uniform(self, shape: Sequence[int]) -> torch.Tensor:
+        """Uniform [0, 1) draws of ``shape`` from the model's generator (the stop branch's)."""
+        weight = self.actor_head.weight
+        return torch.rand(
             tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype
         )
 
@@ -342,7 +371,7 @@ class DepthLSTMModel(nn.Module):
 
     @property
     def output_distribution_params(self) -> tuple[torch.Tensor, ...]:
-        """(mean, std) of the last stochastic forward pass."""
+        """(mean, std) of the last stochastic forward pass; (mean, std, stop probability) with a stop head."""
         return self.distribution.params
 
     def get_output_log_prob(self, outputs: torch.Tensor) -> torch.Tensor:
@@ -352,7 +381,7 @@ class DepthLSTMModel(nn.Module):
     def get_kl_divergence(
         self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]
     ) -> torch.Tensor:
-        """KL(old || new) of two (mean, std) Gaussians."""
+        """KL(old || new) of two action distributions (Gaussians, or stop / Gaussian mixtures)."""
         return self.distribution.kl_divergence(old_params, new_params)
 
     def update_normalization(self, obs: TensorDict) -> None:

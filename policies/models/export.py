@@ -1,7 +1,8 @@
 """Export of a trained policy: :class:`DeterministicPolicy` and :func:`export_policy` (TorchScript).
 
 rsl-rl's own RNN export would drop the encoder; this module keeps the whole network (image augment's
-evaluation transform, encoder, LSTM, actor head) and returns the Gaussian mean.
+evaluation transform, encoder, LSTM, actor head) and returns the Gaussian mean (zero velocities, the
+stop, where a learned stop head gives p >= 0.5).
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ import torch
 from torch import nn
 
 from policies.models.actor_critic import DepthLSTMModel
+from policies.models.distributions import deterministic_stop_action
 
 __all__ = ["DeterministicPolicy", "export_policy"]
 
@@ -38,6 +40,7 @@ class DeterministicPolicy(nn.Module):
         self.lstm = copy.deepcopy(model.rnn.rnn)
         self.actor_head = copy.deepcopy(model.actor_head)
         self.tanh_mean = model.action_mean == "tanh"
+        self.stop_head = copy.deepcopy(model.stop_head)  # None without a learned stop
         self.depth_shape = model.depth_shape
         self.state_dim = model.state_dim
         self.eval()
@@ -50,8 +53,13 @@ class DeterministicPolicy(nn.Module):
             depth = self.image_augment(depth)
         features = torch.cat([self.visual_fc(self.encoder(depth)), self.state_fc(state)], dim=-1)
         out, (h, c) = self.lstm(features.unsqueeze(0), (hidden[0], hidden[1]))
-        mean = self.actor_head(out.squeeze(0))
-        return (torch.tanh(mean) if self.tanh_mean else mean), torch.stack([h, c])
+        latent = out.squeeze(0)
+        mean = self.actor_head(latent)
+        if self.tanh_mean:
+            mean = torch.tanh(mean)
+        if self.stop_head is not None:
+            mean = deterministic_stop_action(mean, self.stop_head(latent))
+        return mean, torch.stack([h, c])
 
     def initial_hidden(self, batch_size: int) -> torch.Tensor:
         """Zero LSTM state [2, num_layers, batch_size, rnn_hidden_dim] on the module's device."""

@@ -7,9 +7,10 @@ learned weakly and never stopped (``results/learning/diagnosis.md``):
 - ``std_linear`` / ``std_angular``: the action std (mean over steps);
 - ``mean_saturated``: share of steps whose action mean leaves the [-1, 1] box the env clips to;
 - ``p_stop``: mean probability per step that the sampled action is a stop (both |a| below
-  ``stop_threshold``), and ``p_stop_near_goal`` on steps within ``near_goal`` of the goal;
-- ``mean_stops_near_goal``: share of those near-goal steps whose *mean* action (the deterministic
-  evaluation's) is a stop;
+  ``stop_threshold``, or the learned stop of a stop head), and ``p_stop_near_goal`` on steps within
+  ``near_goal`` of the goal;
+- ``mean_stops_near_goal``: share of those near-goal steps whose deterministic action (the
+  evaluation's: the mean, or zeros where a stop head gives p >= 0.5) is a stop;
 - ``near_goal_share``: share of steps within ``near_goal`` of the goal;
 - ``explained_variance``: 1 - Var(returns - values) / Var(returns).
 
@@ -34,11 +35,16 @@ def rollout_diagnostics(storage, stop_threshold: float = 0.1, near_goal: float =
     """The figures of the module docstring for a filled rsl-rl ``RolloutStorage`` (empty dict if it has
     no Gaussian parameters). The goal distance is the first entry of the ``state`` observation (m)."""
     params = getattr(storage, "distribution_params", None)
-    if params is None or len(params) != 2:
+    if params is None or len(params) not in (2, 3):
         return {}
-    mean, std = (p.detach().float() for p in params)  # [T, N, A]
+    mean, std = (p.detach().float() for p in params[:2])  # [T, N, A]
     box = _phi((stop_threshold - mean) / std) - _phi((-stop_threshold - mean) / std)
     p_stop = box.prod(dim=-1)  # [T, N]
+    mean_stops = (mean.abs() < stop_threshold).all(dim=-1)  # [T, N]: the deterministic action stops
+    if len(params) == 3:  # a learned stop (GaussianStopDistribution): p + (1 - p) x the box
+        learned = params[2].detach().float().squeeze(-1)
+        p_stop = learned + (1.0 - learned) * p_stop
+        mean_stops = mean_stops | (learned >= 0.5)
     out = {
         "std_linear": float(std[..., 0].mean()),
         "std_angular": float(std[..., -1].mean()),
@@ -51,7 +57,7 @@ def rollout_diagnostics(storage, stop_threshold: float = 0.1, near_goal: float =
         out["near_goal_share"] = float(near.float().mean())
         if bool(near.any()):
             out["p_stop_near_goal"] = float(p_stop[near].mean())
-            out["mean_stops_near_goal"] = float((mean[near].abs() < stop_threshold).all(dim=-1).float().mean())
+            out["mean_stops_near_goal"] = float(mean_stops[near].float().mean())
     returns, values = storage.returns.float(), storage.values.float()
     variance = float(returns.var())
     out["explained_variance"] = 1.0 - float((returns - values).var()) / variance if variance > 0 else float("nan")
