@@ -277,6 +277,11 @@ class TrainConfig:
     device : "cpu", "cuda" or "cuda:N"; under torchrun "cuda" means the process's local GPU.
     log_interval : updates between rsl-rl's console summaries, >= 0 (0: none; TensorBoard is
         written every update), default 10.
+    stop_warmup_steps : with a learned stop (``model.stop_prob > 0``), the environment steps before
+        it is on, >= 0, default 0. Until then the stop head neither stops nor learns (the agent
+        stops only through the velocities' box, as the paper's), so it is not learned while the
+        value of going on is still negative (an untrained agent pays the backward / collision
+        penalties, and stopping at once would then look best).
     ppo, model : :class:`PPOConfig`, :class:`ModelConfig`.
     """
 
@@ -287,6 +292,7 @@ class TrainConfig:
     checkpoint_every: int = 50
     device: str = "cpu"
     log_interval: int = 10
+    stop_warmup_steps: int = 0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
 
@@ -294,7 +300,7 @@ class TrainConfig:
         _check_types(self)
         for name in ("total_steps", "num_envs", "checkpoint_every"):
             _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
-        for name in ("seed", "log_interval"):
+        for name in ("seed", "log_interval", "stop_warmup_steps"):
             _expect(self, name, getattr(self, name) >= 0, "an int >= 0")
         _expect(self, "device", re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None, "'cpu', 'cuda' or 'cuda:N'")
         _expect(
@@ -340,6 +346,7 @@ class TrainConfig:
         return {
             "num_steps_per_env": ppo.pop("num_steps_per_env"),
             "log_interval": self.log_interval,
+            "stop_warmup_steps": self.stop_warmup_steps,
             "obs_groups": {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)},
             "algorithm": {"class_name": "policies.train.ppo:SharedEncoderPPO", "optimizer": "adam", **ppo},
             "actor": {

@@ -169,6 +169,7 @@ class DepthLSTMModel(nn.Module):
         if not 0 <= stop_prob < 1:
             raise ModelError(f"stop_prob must be in [0, 1), got {stop_prob}")
         self.stop_head: nn.Linear | None = None
+        self.stop_enabled = True  # False: the stop head neither stops nor learns (stop warm-up)
         if stop_prob > 0:
             self.stop_head = nn.Linear(rnn_hidden_dim, 1)
             self.distribution = GaussianStopDistribution(output_dim, init_std=init_std)
@@ -229,6 +230,8 @@ class DepthLSTMModel(nn.Module):
             self.distribution.update(mean)
             return mean + self.distribution.std * self._draw_noise(mean.shape)
         stop_logit = self.stop_head(latent)
+        if not self.stop_enabled:  # p ~ 1e-13, no gradient: the paper's head with storage of the same shape
+            stop_logit = torch.full_like(stop_logit.detach(), -30.0)
         if not stochastic_output:
             return deterministic_stop_action(mean, stop_logit)
         self.distribution.update(mean, stop_logit)

@@ -90,6 +90,10 @@ class NavRunner(OnPolicyRunner):
     def run_iteration(self) -> IterationStats:
         """One rollout of ``num_steps_per_env`` steps and one PPO update (call :meth:`start` first)."""
         start = time.perf_counter()
+        actor = self.alg.actor
+        if getattr(actor, "stop_head", None) is not None:  # TrainConfig.stop_warmup_steps, resume-safe
+            done = self.current_learning_iteration * self.cfg["num_steps_per_env"] * self.env.num_envs
+            actor.stop_enabled = done * self.gpu_world_size >= self.cfg.get("stop_warmup_steps", 0)
         episodes = self._episodes
         episodes.new_rollout()
         obs = self._obs

@@ -462,6 +462,34 @@ def test_auxiliary_tasks_train_with_ppo_and_report_their_losses(tmp_path):
     assert not any(key.startswith("aux_") for key in plain.stats[-1].losses)  # off by default
 
 
+def test_a_learned_stop_trains_with_ppo_deterministically_and_the_fake_env_sees_zero_velocities(tmp_path):
+    class ActionRecordingEnv(FakeNavVecEnv):
+        def step(self, actions):
+            self.seen = getattr(self, "seen", []) + [actions.clone()]
+            return super().step(actions)
+
+    model = {**TINY_MODEL, "stop_prob": 0.3}
+    weights = []
+    for name in ("a", "b"):
+        cfg = tiny_config(tmp_path, model=model, out_dir=str(tmp_path / name))
+        env = ActionRecordingEnv(cfg.num_envs, SIZE, SIZE, max_episode_length=6)
+        recorder = Recorder()
+        runner = train(env, cfg, callbacks=[recorder])
+        weights.append([p.detach().clone() for p in runner.alg.actor.parameters()])
+    assert all(math.isfinite(v) for s in recorder.stats for v in s.losses.values())
+    seen = torch.cat(env.seen)
+    assert 0.15 < (seen == 0).all(dim=-1).float().mean().item() < 0.45  # stops reach the env as (0, 0)
+    fresh = build_runner(tiny_env(cfg), cfg).alg.actor.stop_head.weight
+    assert not torch.equal(runner.alg.actor.stop_head.weight, fresh)  # the optimizer stepped the stop head
+    assert all(torch.equal(a, b) for a, b in zip(*weights))  # same seed, same training
+
+    cfg = tiny_config(tmp_path, model=model, out_dir=str(tmp_path / "warm"), stop_warmup_steps=10**6)
+    env = ActionRecordingEnv(cfg.num_envs, SIZE, SIZE, max_episode_length=6)
+    runner = train(env, cfg)
+    assert not (torch.cat(env.seen) == 0).all(dim=-1).any()  # warming up: the stop head never stops
+    assert torch.equal(runner.alg.actor.stop_head.weight, fresh)  # ... and does not learn
+
+
 def test_the_cpu_preset_names_its_departures_from_the_paper():
     from policies.config import RunConfig, preset_defaults
 

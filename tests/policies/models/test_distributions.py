@@ -1,0 +1,145 @@
+"""policies.models.distributions: the learned stop action (stop / velocity mixture) and its use in the model."""
+
+import math
+
+import pytest
+import torch
+from torch.distributions import Normal
+
+from policies.config import ModelConfig
+from policies.errors import ConfigError
+from policies.envs.fake import FakeNavVecEnv
+from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError
+from policies.models.distributions import GaussianStopDistribution, deterministic_stop_action, stop_logit_bias
+from policies.train.diagnostics import rollout_diagnostics
+
+GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
+SMALL = {"encoder_width": 8, "visual_features": 16, "state_features": 8, "rnn_hidden_dim": 16}
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
+
+
+def mixture(mean, std, p):
+    dist = GaussianStopDistribution(mean.shape[-1], init_std=1.0)
+    with torch.no_grad():
+        dist.log_std_param.copy_(torch.log(torch.as_tensor(std, dtype=torch.float32)))
+    logit = torch.logit(torch.as_tensor(p, dtype=torch.float32)).reshape(*mean.shape[:-1], 1)
+    dist.update(mean, logit)
+    return dist
+
+
+def test_log_prob_is_log_p_for_the_stop_and_log_1_minus_p_plus_the_gaussian_for_velocities():
+    mean = torch.tensor([[0.3, -0.2], [1.5, 0.4]])
+    dist = mixture(mean, [0.5, 0.8], [0.2, 0.7])
+    actions = torch.tensor([[0.0, 0.0], [0.05, 0.0]])  # a stop; a velocity draw inside the box (not a stop)
+    log_prob = dist.log_prob(actions)
+    gaussian = Normal(mean[1], torch.tensor([0.5, 0.8])).log_prob(actions[1]).sum()
+    assert log_prob[0].item() == pytest.approx(math.log(0.2), rel=1e-5)
+    assert log_prob[1].item() == pytest.approx(math.log(0.3) + gaussian.item(), rel=1e-5)
+    assert dist.is_stop(actions).tolist() == [True, False]
+
+
+def test_entropy_kl_and_params_are_the_mixtures():
+    mean = torch.tensor([[0.3, -0.2]])
+    old, new = mixture(mean, [0.5, 0.8], [0.2]), mixture(mean + 0.1, [0.6, 0.8], [0.4])
+    gaussian_entropy = Normal(mean, torch.tensor([0.5, 0.8])).entropy().sum()
+    bernoulli_entropy = -(0.2 * math.log(0.2) + 0.8 * math.log(0.8))
+    assert old.entropy.item() == pytest.approx(bernoulli_entropy + 0.8 * gaussian_entropy.item(), rel=1e-5)
+    mean_p, std_p, stop_p = old.params
+    assert stop_p.shape == (1, 1) and stop_p.item() == pytest.approx(0.2, rel=1e-5)
+    assert old.kl_divergence(old.params, old.params).item() == pytest.approx(0.0, abs=1e-6)
+    gaussian_kl = torch.distributions.kl_divergence(Normal(mean, std_p), Normal(mean + 0.1, new.params[1])).sum()
+    bernoulli_kl = 0.2 * math.log(0.2 / 0.4) + 0.8 * math.log(0.8 / 0.6)
+    expected = bernoulli_kl + 0.8 * gaussian_kl.item()
+    assert old.kl_divergence(old.params, new.params).item() == pytest.approx(expected, rel=1e-4)
+
+
+def test_sampling_stops_with_probability_p_and_otherwise_draws_the_gaussian():
+    n = 20000
+    mean = torch.full((n, 2), 0.5)
+    dist = mixture(mean, [0.3, 0.3], [0.25] * n)
+    g = torch.Generator().manual_seed(0)
+    samples = dist.sample_with(torch.randn(n, 2, generator=g), torch.rand(n, 1, generator=g))
+    stops = dist.is_stop(samples)
+    assert stops.float().mean().item() == pytest.approx(0.25, abs=0.015)
+    moving = samples[~stops]
+    assert moving.mean(0).tolist() == pytest.approx([0.5, 0.5], abs=0.02)
+    assert moving.std(0).tolist() == pytest.approx([0.3, 0.3], abs=0.02)
+
+
+def test_deterministic_action_is_zero_where_the_stop_is_likelier_than_not():
+    mean = torch.tensor([[0.7, 0.2], [0.7, 0.2]])
+    out = deterministic_stop_action(mean, torch.tensor([[0.3], [-0.3]]))
+    assert out.tolist() == [[0.0, 0.0], [pytest.approx(0.7), pytest.approx(0.2)]]
+    assert stop_logit_bias(0.01) == pytest.approx(math.log(0.01 / 0.99))
+
+
+def make_model(stop_prob, seed=0):
+    env = FakeNavVecEnv(4, 40, 40, max_episode_length=5, seed=seed)
+    kwargs = {**ModelConfig(preset="cpu", stop_prob=stop_prob).model_kwargs(), **SMALL}
+    torch.manual_seed(seed)
+    return DepthLSTMModel(env.get_observations(), GROUPS, "actor", 2, **kwargs), env
+
+
+def test_stop_head_is_off_by_default_in_both_presets_and_validated():
+    for preset in ("paper", "cpu"):
+        assert ModelConfig(preset=preset).stop_prob == 0.0
+    model, _ = make_model(0.0)
+    assert model.stop_head is None and not isinstance(model.distribution, GaussianStopDistribution)
+    with pytest.raises(ConfigError, match="stop_prob"):
+        ModelConfig(preset="cpu", stop_prob=1.0)
+    env = FakeNavVecEnv(2, 40, 40, max_episode_length=5)
+    with pytest.raises(ModelError, match="stop_prob"):
+        DepthLSTMModel(env.get_observations(), GROUPS, "actor", 2, encoder="nature_cnn", stop_prob=-0.1)
+
+
+def test_model_stops_at_its_initial_probability_and_the_stop_logit_learns_from_the_log_prob():
+    model, env = make_model(0.2)
+    obs = env.get_observations()
+    stops = []
+    with torch.no_grad():
+        for _ in range(250):
+            stops.append(GaussianStopDistribution.is_stop(model(obs, stochastic_output=True)))
+    assert torch.stack(stops).float().mean().item() == pytest.approx(0.2, abs=0.04)
+    assert model.output_distribution_params[2].shape == (4, 1)
+
+    model.reset()
+    actions = model(obs, stochastic_output=True).detach()
+    actions[0] = 0.0  # make env 0's action a stop
+    model.reset()
+    model(obs, stochastic_output=True)
+    model.get_output_log_prob(actions)[0].backward()  # raising a stop's log-prob raises the stop logit
+    p = model.output_distribution_params[2][0].item()
+    assert model.stop_head.bias.grad.item() == pytest.approx(1 - p, rel=1e-4)  # d log sigmoid(logit) / d bias
+
+
+def test_deterministic_model_and_export_stop_where_the_stop_head_says_so():
+    model, env = make_model(0.01)
+    obs = env.get_observations()
+    model.eval()
+    policy = DeterministicPolicy(model)
+    hidden = policy.initial_hidden(4)
+    with torch.no_grad():
+        moving = model(obs)
+        assert not GaussianStopDistribution.is_stop(moving).any()
+        model.stop_head.bias.fill_(5.0)  # p ~ 0.99 everywhere
+        model.reset()
+        assert GaussianStopDistribution.is_stop(model(obs)).all()
+        assert not GaussianStopDistribution.is_stop(policy(obs["depth"], obs["state"], hidden)[0]).any()
+        exported = DeterministicPolicy(model)(obs["depth"], obs["state"], hidden)[0]
+    assert GaussianStopDistribution.is_stop(exported).all()
+
+
+def test_diagnostics_count_the_learned_stop():
+    class Storage:
+        distribution_params = (
+            torch.full((2, 1, 2), 3.0),  # far outside the box: the Gaussian alone never stops
+            torch.full((2, 1, 2), 0.1),
+            torch.tensor([[[0.3]], [[0.6]]]),
+        )
+        observations = {"state": torch.tensor([[[0.1, 1, 0, 0, 0]], [[0.1, 1, 0, 0, 0]]])}
+        returns = values = torch.zeros(2, 1, 1)
+
+    out = rollout_diagnostics(Storage())
+    assert out["p_stop"] == pytest.approx(0.45, abs=1e-5)
+    assert out["mean_stops_near_goal"] == pytest.approx(0.5)
