@@ -7,8 +7,8 @@ import torch
 from torch.distributions import Normal
 
 from policies.config import ModelConfig
-from policies.errors import ConfigError
 from policies.envs.fake import FakeNavVecEnv
+from policies.errors import ConfigError
 from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError
 from policies.models.distributions import GaussianStopDistribution, deterministic_stop_action, stop_logit_bias
 from policies.train.diagnostics import rollout_diagnostics
