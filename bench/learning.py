@@ -19,18 +19,27 @@ episodes that ended in that rollout, smoothed over the neighbouring updates), th
 ``<policy>_success`` / ``<policy>_spl`` / ``<policy>_distance_to_goal`` / ``<policy>_collisions``
 for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
 candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
-for selected, last, random, forward; then ``train_env_steps``, ``train_minutes``, ``wall_minutes``,
-``loadavg_1min`` (no ``train_minutes`` with ``--skip-training``). The run folder (``--out``) keeps
+for selected, last, random, forward; then ``train_env_steps`` and ``train_minutes`` (not with
+``--skip-training``). With ``--seeds K`` > 1 each seed trains in ``OUT/seed_<seed>`` one after the
+other (never two at once: they would share the cores) and its lines carry a ``seed<seed>_`` prefix.
+Then, over the seeds: ``val2_selected_success_mean`` / ``_std``, ``val2_selected_spl_mean``,
+``val2_last_success_mean``, ``minutes_to_train_success_0.5_mean`` (wall minutes until the training
+success, a 10-update trailing mean, first reaches 0.5; over the seeds that reach it, counted in
+``seeds_reaching_train_success_0.5``), ``train_steps_per_s_mean``, ``learning_curves_png`` (every
+seed's training curve in one PNG), ``wall_minutes``, ``loadavg_1min``. The run folder keeps
 config.yaml, progress.csv, TensorBoard logs, checkpoints and the evaluations; ``--skip-training``
-evaluates the run already there with its own config.yaml (the training options are then ignored).
+evaluates the runs already there with their own config.yaml (the training options are then
+ignored). ``--set train.model.stop_prob=0.01`` (repeatable) trains a recipe variant.
 
     .venv/bin/python bench/learning.py [--minutes 10 | --steps 1300000 [--resume]] [--scenes procgen-scan]
-                                       [--episodes 30] [--select 6] [--precision bf16] [--skip-training]
+                                       [--seeds 3] [--set KEY=VALUE] [--episodes 30] [--select 6]
+                                       [--precision bf16] [--skip-training]
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
@@ -44,8 +53,9 @@ import numpy as np  # noqa: E402
 
 from policies.config import RunConfig, merge, preset_defaults  # noqa: E402
 from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
+from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
-from policies.evaluate.report import read_progress, smooth  # noqa: E402
+from policies.evaluate.report import plot_learning_curves, read_progress, smooth  # noqa: E402
 from policies.evaluate.run import evaluate, select_checkpoint  # noqa: E402
 from policies.train.checkpoints import latest_checkpoint  # noqa: E402
 from policies.train.runner import run_training  # noqa: E402
@@ -65,7 +75,10 @@ def main() -> int:
     parser.add_argument("--augment", default="none", help="augmentation spec (default none)")
     parser.add_argument("--envs", type=int, default=16, help="training environments (default 16)")
     parser.add_argument("--workers", type=int, default=2, help="environment / evaluation processes (default 2)")
-    parser.add_argument("--seed", type=int, default=0, help="run seed (default 0)")
+    parser.add_argument("--seed", type=int, default=0, help="run seed (default 0; the first of --seeds)")
+    parser.add_argument(
+        "--seeds", type=int, default=1, help="seeds --seed, --seed + 1, ... each in OUT/seed_<k> (default 1: OUT)"
+    )
     parser.add_argument("--out", default="runs/bench/learning", help="run folder (replaced)")
     parser.add_argument("--data-dir", default="runs/bench/data", help="generated scenes and navmeshes")
     parser.add_argument(
@@ -92,8 +105,37 @@ def main() -> int:
     except ValueError as error:
         parser.error(str(error))
 
+    if args.resume and args.steps is None and not args.skip_training:
+        parser.error("--resume needs --steps (a time budget cannot be resumed)")
+    if args.seeds < 1:
+        parser.error("--seeds must be >= 1")
     started = time.perf_counter()
-    out = Path(args.out)
+    seeds = [args.seed + k for k in range(args.seeds)]
+    root = Path(args.out)
+    runs = {seed: root if len(seeds) == 1 else root / f"seed_{seed}" for seed in seeds}
+    if len(seeds) > 1 and root.exists() and not (args.resume or args.skip_training):
+        shutil.rmtree(root)
+    figures = {}
+    for seed, out in runs.items():
+        if args.skip_training and latest_checkpoint(out) is None:
+            parser.error(f"--skip-training: {out} holds no checkpoints")
+        prefix = "" if len(seeds) == 1 else f"seed{seed}_"
+        try:
+            figures[seed] = run_seed(args, variant, seed, out, prefix)
+        except ConfigError as error:
+            parser.error(str(error))
+    summarize(figures, runs, root)
+    print(f"wall_minutes: {(time.perf_counter() - started) / 60:.1f}")
+    print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
+def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str, float]:
+    """Train (unless ``--skip-training``) and evaluate one seed in ``out``; print its ``prefix``ed lines.
+
+    Returns the figures :func:`summarize` averages: ``val2_selected_success`` / ``_spl`` and
+    ``val2_last_success`` (with ``--select``), ``minutes_to_train_success_0.5``, ``train_steps_per_s``.
+    """
     run = {
         "scenes": args.scenes,
         "split": "train",
@@ -104,35 +146,31 @@ def main() -> int:
         "train": {
             "total_steps": args.steps or 10**9,
             "num_envs": args.envs,
-            "seed": args.seed,
+            "seed": seed,
             "out_dir": str(out),
             "checkpoint_every": 5,
             "model": {"precision": args.precision},
         },
     }
     config = RunConfig.from_dict(merge(merge(preset_defaults("cpu"), run), variant))
-    train_minutes = None
     if args.skip_training:
-        if latest_checkpoint(out) is None:
-            parser.error(f"--skip-training: {out} holds no checkpoints")
         config = RunConfig.from_yaml(out / "config.yaml")
     else:
-        if args.resume and args.steps is None:
-            parser.error("--resume needs --steps (a time budget cannot be resumed)")
         if out.exists() and not args.resume:
             shutil.rmtree(out)
         train_start = time.perf_counter()
         minutes = None if args.steps else args.minutes
         run_training(config, resume=args.resume, max_minutes=minutes, progress=True, command="bench/learning.py")
-        train_minutes = (time.perf_counter() - train_start) / 60
+        print(f"{prefix}train_minutes: {(time.perf_counter() - train_start) / 60:.1f}")
 
     series = read_progress(out)
     window = max(1, len(series["iteration"]) // 10)
     success, returns = smooth(series["success"], window), smooth(series["mean_return"], window)
     for k in np.unique(np.linspace(0, len(series["iteration"]) - 1, min(10, len(series["iteration"]))).astype(int)):
-        print(f"curve_{k + 1:03d}_env_steps: {int(series['env_steps'][k])}")
-        print(f"curve_{k + 1:03d}_train_success: {success[k]:.3f}")
-        print(f"curve_{k + 1:03d}_train_return: {returns[k]:.3f}")
+        print(f"{prefix}curve_{k + 1:03d}_env_steps: {int(series['env_steps'][k])}")
+        print(f"{prefix}curve_{k + 1:03d}_train_success: {success[k]:.3f}")
+        print(f"{prefix}curve_{k + 1:03d}_train_return: {returns[k]:.3f}")
+    figures = training_figures(series)
 
     checkpoint = latest_checkpoint(out)
 
@@ -152,8 +190,8 @@ def main() -> int:
     val1 = split_config(args, config, "val1", out / "eval" / "episodes")
     pool = evaluation_pool(args.workers)
     try:
-        report(val1, {"agent": agent(checkpoint), **baselines}, out / "eval", "", args.workers, pool)
-        print(f"agent_checkpoint: {checkpoint.name}")
+        report(val1, {"agent": agent(checkpoint), **baselines}, out / "eval", prefix, args.workers, pool)
+        print(f"{prefix}agent_checkpoint: {checkpoint.name}")
         if args.select > 0:
             candidates = spread(sorted((out / "checkpoints").glob("model_*.pt")), args.select)
             results = {
@@ -170,29 +208,65 @@ def main() -> int:
                 for path in candidates
             }
             for name, result in results.items():
-                print(f"val1_{name}_success: {result['metrics']['success']['mean']:.3f}")
-                print(f"val1_{name}_spl: {result['metrics']['spl']['mean']:.3f}")
+                print(f"{prefix}val1_{name}_success: {result['metrics']['success']['mean']:.3f}")
+                print(f"{prefix}val1_{name}_spl: {result['metrics']['spl']['mean']:.3f}")
             best = select_checkpoint(results)
-            print(f"selected_checkpoint: {best}")
-            print(f"selected_env_steps: {steps_at(series, best)}")
+            print(f"{prefix}selected_checkpoint: {best}")
+            print(f"{prefix}selected_env_steps: {steps_at(series, best)}")
             val2 = split_config(args, config, "val2", out / "eval-val2" / "episodes")
-            report(
+            summaries = report(
                 val2,
                 {"selected": agent(out / "checkpoints" / f"{best}.pt"), "last": agent(checkpoint), **baselines},
                 out / "eval-val2",
-                "val2_",
+                f"{prefix}val2_",
                 args.workers,
                 pool,
             )
+            for policy, metric in (("selected", "success"), ("selected", "spl"), ("last", "success")):
+                figures[f"val2_{policy}_{metric}"] = summaries[policy]["metrics"][metric]["mean"]
     finally:
         if pool is not None:
             pool.shutdown()
-    print(f"train_env_steps: {int(series['env_steps'][-1])}")
-    if not args.skip_training:
-        print(f"train_minutes: {train_minutes:.1f}")
-    print(f"wall_minutes: {(time.perf_counter() - started) / 60:.1f}")
-    print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
-    return 0
+    print(f"{prefix}train_env_steps: {int(series['env_steps'][-1])}")
+    return figures
+
+
+SUMMARY = (
+    "val2_selected_success",
+    "val2_selected_spl",
+    "val2_last_success",
+    "minutes_to_train_success_0.5",
+    "train_steps_per_s",
+)
+"""Per-seed figures :func:`summarize` prints as ``<name>_mean`` (and ``val2_selected_success_std``)."""
+
+
+def training_figures(series: dict, threshold: float = 0.5, window: int = 10) -> dict[str, float]:
+    """From a run's progress series: wall minutes until the training success (trailing mean over
+    ``window`` updates) first reaches ``threshold`` (NaN if never), and env steps per wall second."""
+    success = smooth(series["success"], window)
+    reached = np.flatnonzero(success >= threshold)
+    seconds = np.asarray(series["wall_seconds"], dtype=np.float64)
+    return {
+        f"minutes_to_train_success_{threshold}": float(seconds[reached[0]] / 60) if len(reached) else math.nan,
+        "train_steps_per_s": float(series["env_steps"][-1] / seconds[-1]) if seconds[-1] > 0 else math.nan,
+    }
+
+
+def summarize(figures: dict[int, dict[str, float]], runs: dict[int, Path], root: Path) -> None:
+    """Print the over-seed means (and the selected success's std) and plot every seed's curve."""
+    for name in SUMMARY:
+        values = np.array([f.get(name, math.nan) for f in figures.values()], dtype=np.float64)
+        finite = values[np.isfinite(values)]
+        mean = float(finite.mean()) if len(finite) else math.nan
+        print(f"{name}_mean: {mean:.3f}")
+        if name == "val2_selected_success":
+            std = float(finite.std(ddof=1)) if len(finite) > 1 else math.nan
+            print(f"{name}_std: {std:.3f}")
+        if name.startswith("minutes_to"):
+            print(f"seeds_reaching_train_success_0.5: {len(finite)} of {len(values)}")
+    png = plot_learning_curves({f"seed {seed}": run for seed, run in runs.items()}, root / "learning_curves.png")
+    print(f"learning_curves_png: {png}")
 
 
 def dotted_overrides(assignments: list[str]) -> dict:
@@ -223,12 +297,17 @@ def split_config(args, config: RunConfig, split: str, episodes_folder: Path):
     return nav_env_config(scenes, "pointnav", config.depth_size, seed=0, episodes=episodes)
 
 
-def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, pool) -> None:
-    """Evaluate each policy on ``env_config``'s episodes; print its success, SPL, distance and collisions."""
+def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, pool) -> dict[str, dict]:
+    """Evaluate each policy on ``env_config``'s episodes; print its success, SPL, distance and collisions.
+
+    Returns the evaluation summaries by policy name."""
+    summaries = {}
     for name, spec in policies.items():
         summary = evaluate(spec, env_config, folder / name, seed=0, workers=workers, plots=2, label=name, pool=pool)
         for metric in ("success", "spl", "distance_to_goal", "collisions"):
             print(f"{prefix}{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}", flush=True)
+        summaries[name] = summary
+    return summaries
 
 
 def spread(checkpoints: list[Path], count: int) -> list[Path]:
