@@ -32,14 +32,19 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
-def _steps(text: str) -> int:
+def _steps(text: str, allow_zero: bool = False) -> int:
     try:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of steps (e.g. 5e6), got {text!r}") from None
-    if not value > 0 or value != value or value == float("inf") or value != int(value):
-        raise argparse.ArgumentTypeError(f"expected a positive whole number of steps, got {text!r}")
+    if not (value >= 0 if allow_zero else value > 0) or value == float("inf") or value != int(value):
+        kind = "whole number of steps >= 0" if allow_zero else "positive whole number of steps"
+        raise argparse.ArgumentTypeError(f"expected a {kind}, got {text!r}")
     return int(value)
+
+
+def _steps_or_zero(text: str) -> int:
+    return _steps(text, allow_zero=True)
 
 
 def _int_at_least(low: int):
@@ -95,6 +100,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--aux",
         help="auxiliary tasks beyond the paper, comma-separated: inverse_dynamics, cpca (default none)",
+    )
+    p.add_argument(
+        "--stop-prob",
+        type=float,
+        help="beyond the paper: initial probability of a learned stop action, in (0, 1); 0 = the paper's "
+        "stop box only (default: the preset's)",
+    )
+    p.add_argument(
+        "--stop-warmup",
+        type=_steps_or_zero,
+        help="environment steps before the learned stop is on (default: the preset's)",
     )
     p.add_argument("--checkpoint-every", type=_int_at_least(1), help="updates between checkpoints (cpu 10, paper 50)")
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
@@ -176,6 +192,7 @@ def run_config_of(args: argparse.Namespace):
         "out_dir": args.out,
         "device": args.device,
         "checkpoint_every": args.checkpoint_every,
+        "stop_warmup_steps": getattr(args, "stop_warmup", None),
     }
     overrides = {k: v for k, v in flags.items() if v is not None}
     overrides["train"] = {k: v for k, v in train.items() if v is not None}
@@ -188,6 +205,8 @@ def run_config_of(args: argparse.Namespace):
         overrides["train"].setdefault("model", {})["precision"] = args.precision
     if getattr(args, "aux", None) is not None:
         overrides["train"].setdefault("model", {})["aux"] = args.aux
+    if getattr(args, "stop_prob", None) is not None:
+        overrides["train"].setdefault("model", {})["stop_prob"] = args.stop_prob
     merged = merge(merge(preset_defaults(preset), base), overrides)
     try:
         config = RunConfig.from_dict(merged)

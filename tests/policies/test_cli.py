@@ -56,6 +56,8 @@ TRAIN_ERRORS = [
     (["--augment", "dyn:six"], "needs a pedestrian count"),
     (["--preset", "gpu"], "unknown preset 'gpu'; valid presets: cpu, paper"),
     (["--aux", "cpc"], "ModelConfig.aux: expected comma-separated names of ['inverse_dynamics', 'cpca']"),
+    (["--stop-prob", "1"], "ModelConfig.stop_prob: expected a number in [0, 1), got 1.0"),
+    (["--stop-warmup=-1"], "expected a whole number of steps >= 0"),
     (["--steps", "0"], "expected a positive whole number of steps"),
     (["--steps=-5e6"], "expected a positive whole number of steps"),
     (["--steps", "many"], "expected a number of steps"),
@@ -77,6 +79,16 @@ def test_bad_train_arguments_fail_in_one_line_before_anything_heavy(args, messag
     out, data = tmp_path / "run", tmp_path / "data"
     fails_with(capsys, ["train", "--out", str(out), "--data-dir", str(data), *args], message)
     assert not out.exists() and not data.exists()
+
+
+def test_stop_flags_reach_the_run_config(tmp_path):
+    from policies.cli import build_parser, run_config_of
+
+    argv = ["train", "--out", str(tmp_path / "r"), "--stop-prob", "0.02", "--stop-warmup", "3e5"]
+    config = run_config_of(build_parser().parse_args(argv))
+    assert (config.train.model.stop_prob, config.train.stop_warmup_steps) == (0.02, 300_000)
+    plain = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r")]))
+    assert (plain.train.model.stop_prob, plain.train.stop_warmup_steps) != (0.02, 300_000)
 
 
 def test_train_needs_an_out_folder_and_a_readable_config(tmp_path, capsys, monkeypatch):
