@@ -94,6 +94,7 @@ PRESETS = {
             "init_std": 1.0,
             "action_mean": "linear",
             "stop_prob": 0.0,
+            "goal_proximity": 0.0,
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {
@@ -115,6 +116,7 @@ PRESETS = {
             "init_std": 1.0,
             "action_mean": "linear",
             "stop_prob": 0.0,  # the paper's: velocities inside the stop box are the only stop
+            "goal_proximity": 0.0,  # the paper's inputs: goal distance and heading as they are
         },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
@@ -210,6 +212,8 @@ class ModelConfig:
     stop_prob : 0 (the paper's: the agent stops only by velocities inside the stop box) or, beyond the
         paper, the initial probability in (0, 1) of a learned stop action (a stop logit head; the stop
         reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
+    goal_proximity : 0 (the paper's) or, beyond the paper, a length scale in m (> 0): the state
+        embedding also reads exp(-goal distance / scale), steep near the 0.2 m success radius.
     aux : opt-in auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated:
         "inverse_dynamics", "cpca" (:mod:`policies.models.auxiliary`); default "" (none, the paper's).
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0, default 0.1.
@@ -228,6 +232,7 @@ class ModelConfig:
     init_std: float | None = None
     action_mean: str | None = None
     stop_prob: float | None = None
+    goal_proximity: float | None = None
     aux: str = ""
     aux_coef: float = 0.1
     precision: str = "fp32"
@@ -246,6 +251,7 @@ class ModelConfig:
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
         _expect(self, "stop_prob", 0 <= self.stop_prob < 1, "a number in [0, 1)")
+        _expect(self, "goal_proximity", self.goal_proximity >= 0, "a length in m >= 0")
         _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
         try:
             names = parse_aux(self.aux)

@@ -100,6 +100,9 @@ class DepthLSTMModel(nn.Module):
     stop_prob : 0 (the paper's: the Gaussian's stop box is the only way to stop) or the initial
         probability, in (0, 1), of a learned stop action (:class:`policies.models.distributions.
         GaussianStopDistribution`: a stop logit head; the stop reaches the env as zero velocities).
+    goal_proximity : 0 (the paper's inputs) or a length scale in m: the state embedding also reads
+        ``exp(-d / goal_proximity)`` of the goal distance ``d`` (the first state entry), a bounded
+        rescaling of the same input that is steep where the stop decision is (:class:`GoalProximity`).
     aux : auxiliary tasks, comma-separated names of :data:`policies.models.auxiliary.AUX_TASKS`
         ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each.
     seed : seed of the generator for the action noise.
@@ -125,6 +128,7 @@ class DepthLSTMModel(nn.Module):
         init_std: float = 1.0,
         action_mean: str = "linear",
         stop_prob: float = 0.0,
+        goal_proximity: float = 0.0,
         aux: str = "",
         aux_coef: float = 0.1,
         seed: int = 0,
@@ -160,7 +164,16 @@ class DepthLSTMModel(nn.Module):
         self.encoder_shape = tuple(int(n) for n in encoder_shape)
         self.encoder = build_encoder(encoder, encoder_shape, encoder_width)
         self.visual_fc = nn.Sequential(nn.Linear(self.encoder.output_dim, visual_features), nn.ReLU(inplace=True))
-        self.state_fc = nn.Sequential(nn.Linear(self.state_dim, state_features), nn.ReLU(inplace=True))
+        if not goal_proximity >= 0:
+            raise ModelError(f"goal_proximity must be >= 0 (m), got {goal_proximity}")
+        state_layers: list[nn.Module] = [nn.Linear(self.state_dim, state_features), nn.ReLU(inplace=True)]
+        if goal_proximity > 0:  # keys state_fc.1.* then; without it the paper's state_fc.0.*
+            state_layers = [
+                GoalProximity(goal_proximity),
+                nn.Linear(self.state_dim + 1, state_features),
+                state_layers[1],
+            ]
+        self.state_fc = nn.Sequential(*state_layers)
         self.rnn = RNN(visual_features + state_features, rnn_hidden_dim, rnn_num_layers, "lstm")
         self.actor_head = nn.Linear(rnn_hidden_dim, output_dim)
         self.critic_head = nn.Linear(rnn_hidden_dim, 1)
@@ -423,6 +436,18 @@ def _single_step_lstm(device: torch.device) -> Iterator[None]:
         yield
     finally:
         torch.backends.mkldnn.enabled = previous
+
+
+class GoalProximity(nn.Module):
+    """``[..., D]`` state -> ``[..., D + 1]``: the state and ``exp(-d / scale)`` of its first entry ``d``
+    (the goal distance, m; ``scale`` in m). 1 at the goal, ``exp(-1)`` at ``d = scale``; no parameters."""
+
+    def __init__(self, scale: float) -> None:
+        super().__init__()
+        self.scale = float(scale)
+
+    def forward(self, state: torch.Tensor) -> torch.Tensor:
+        return torch.cat([state, torch.exp(-state[..., :1] / self.scale)], dim=-1)
 
 
 class SharedCritic(nn.Module):

@@ -1,5 +1,7 @@
 """policies.models / policies.resnet: shapes, shared heads, padded updates, augmentation, export."""
 
+import math
+
 import pytest
 import torch
 from rsl_rl.utils import split_and_pad_trajectories
@@ -242,3 +244,28 @@ def test_observation_layouts_the_model_cannot_read_raise_model_error():
         DepthLSTMModel(obs, GROUPS, "actor", 2, encoder="vgg", **SMALL)
     with pytest.raises(ModelError, match="at least 36x36"):
         DepthLSTMModel(FakeNavVecEnv(2, 24, 24).get_observations(), GROUPS, "actor", 2, encoder="nature_cnn")
+
+
+def test_goal_proximity_feeds_exp_of_minus_distance_over_scale_and_is_off_by_default():
+    from policies.models.actor_critic import GoalProximity
+
+    state = torch.tensor([[0.0, 1.0, 0.0, 0.5, -0.5], [0.5, 0.0, 1.0, 0.0, 0.0]])
+    out = GoalProximity(0.25)(state)
+    assert torch.equal(out[:, :5], state)
+    assert out[:, 5].tolist() == pytest.approx([1.0, math.exp(-2.0)])
+    plain, _ = make_model(**SMALL)
+    assert [k for k in plain.state_dict() if k.startswith("state_fc")] == ["state_fc.0.weight", "state_fc.0.bias"]
+    model, env = make_model(goal_proximity=0.25, **SMALL)
+    assert model.state_fc[1].in_features == model.state_dim + 1
+    obs = env.get_observations()
+    model.eval()
+    policy = DeterministicPolicy(model)
+    with torch.no_grad():
+        expected = model(obs)
+        got, _ = policy(obs["depth"], obs["state"], policy.initial_hidden(3))
+        model.state_fc[1].weight[:, -1] = 0.0  # cut the feature's column
+        model.reset()
+        without = model(obs)
+    assert not torch.allclose(without, expected)  # the feature reaches the actor
+    with pytest.raises(ConfigError, match="goal_proximity"):
+        ModelConfig(preset="cpu", goal_proximity=-1.0)
