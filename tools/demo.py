@@ -5,7 +5,8 @@
    the 4 training scenes, for ``--minutes`` of wall clock (or exactly ``--steps``);
 3. evaluate it deterministically on the 2 held-out val scenes, against the random and the
    always-forward baselines on the same episodes;
-4. write ``OUT/report.md``: the metric table, the learning curve and a trajectory image.
+4. write ``OUT/report.md``: the metric table, the learning curve, a trajectory image and a video of
+   one evaluation episode (MP4; a GIF where no ffmpeg encoder is installed).
 
 Every step is a ``policies`` command, printed before it runs, so each can be repeated by hand.
 """
@@ -102,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         "--quiet",
     ]
     eval_seconds = run(
-        ["eval", str(run_dir), "--checkpoint", "latest", "--out", str(out / "eval-agent"), *common], commands
+        ["eval", str(run_dir), "--checkpoint", "latest", "--out", str(out / "eval-agent"), "--video", "1", *common],
+        commands,
     )
     for baseline in ("random", "forward"):
         eval_seconds += run(
@@ -150,6 +152,21 @@ def write_report(
     if trajectories:
         shutil.copy(trajectories[0], out / "trajectory.png")
         images["A trajectory of the trained agent (val scene)"] = out / "trajectory.png"
+    videos = sorted((out / "eval-agent" / "videos").glob("episode_*"))  # .mp4, or .gif without imageio-ffmpeg
+    film = []
+    if videos:
+        name = f"episode{videos[0].suffix}"
+        shutil.copy(videos[0], out / name)
+        if videos[0].suffix == ".gif":  # a GIF shows inline like the other images
+            images["An evaluation episode: the depth the agent saw beside the top-down map"] = out / name
+        else:
+            film = [
+                "## An evaluation episode",
+                "",
+                f"[{name}]({name}): the depth frame the agent saw beside the top-down map, with its "
+                "trajectory, the goal and any pedestrians (10 frames/s).",
+                "",
+            ]
     agent = results["trained agent (dyn:6)"]
     intro = [
         f"Trained for {steps:,} environment steps ({updates} PPO updates, {train_seconds / 60:.1f} min, "
@@ -165,7 +182,7 @@ def write_report(
         "started to move towards goals, not one that stops on them. The paper's protocol (3 seeds, checkpoint "
         "chosen on val1, reported on val2) is `policies select RUN --on val1` then `policies eval RUN --split val2`.",
     ]
-    appendix = ["## Commands", "", *[f"    {command}" for command in commands], ""]
+    appendix = [*film, "## Commands", "", *[f"    {command}" for command in commands], ""]
     return write_comparison_report(
         out / "report.md", "dynnav demo: PointNav with dynamic obstacle augmentation", intro, results, images, appendix
     )
