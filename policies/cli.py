@@ -1,4 +1,4 @@
-"""``policies`` command line: train, eval, select.
+"""``policies`` command line: train, eval, select, export.
 
 ::
 
@@ -7,6 +7,8 @@
     policies select runs/dyn6 --on val1 --episodes 100       # best checkpoint on val1 -> selected.json
     policies eval runs/dyn6 --split val2 --episodes 100      # the selected checkpoint, on val2
     policies eval --baseline random --scenes procgen-mini --split val2 --out runs/random-val2
+    policies eval runs/dyn6 --split val2 --episodes 20 --video 2   # + 2 episode videos (MP4)
+    policies export runs/dyn6 --format onnx --out dyn6.onnx        # or --format torchscript
 
 Every argument is checked before anything heavy starts (no scene generated, no environment or
 network built); a bad one ends with one line ``policies: error: ...`` and exit status 2. Multi-GPU
@@ -139,6 +141,12 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", help="output folder (default RUN/eval/SPLIT-CHECKPOINT)")
             p.add_argument("--plots", type=_int_at_least(0), default=4, help="episodes drawn (default 4)")
             p.add_argument("--depth-size", type=_int_at_least(36), help="depth frame side of a baseline (default 64)")
+            p.add_argument(
+                "--video",
+                type=_int_at_least(0),
+                default=0,
+                help="episodes recorded as MP4 (depth beside the top-down map; GIF without imageio-ffmpeg; default 0)",
+            )
         else:
             p.add_argument("target", help="run folder")
             p.add_argument("--on", default="val1", help="split to select on (default val1)")
@@ -151,6 +159,16 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--workers", type=_int_at_least(0), default=2, help="evaluation processes (default 2)")
         p.add_argument("--data-dir", help="generated scenes and navmesh caches (default: the run's or runs/data)")
         p.add_argument("--quiet", action="store_true", help="less output")
+
+    p = sub.add_parser("export", help="write a run's policy as a TorchScript or ONNX file (no dynnav needed to run it)")
+    p.add_argument("target", help="run folder or checkpoint file")
+    p.add_argument("--format", required=True, help="torchscript (runs with torch alone) or onnx (onnxruntime alone)")
+    p.add_argument("--out", required=True, help="output file, e.g. policy.pt or policy.onnx")
+    p.add_argument(
+        "--checkpoint",
+        default="auto",
+        help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX",
+    )
     return parser
 
 
@@ -283,6 +301,23 @@ def cmd_select(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    import importlib.util
+
+    from policies.agent import EXPORT_FORMATS, export_run, resolve_run
+
+    if args.format not in EXPORT_FORMATS:
+        raise UsageError(f"unknown --format {args.format!r}; valid formats: {', '.join(EXPORT_FORMATS)}")
+    _, _, checkpoint = resolve_run(args.target, args.checkpoint)  # light checks before the export
+    if args.format == "onnx":
+        missing = [name for name in ("onnx", "onnxscript") if importlib.util.find_spec(name) is None]
+        if missing:
+            raise UsageError(f"--format onnx needs {' and '.join(missing)}: pip install 'dynnav[onnx]'")
+    out = export_run(checkpoint, args.format, args.out)
+    print(f"wrote {out} ({args.format}, {checkpoint.name}; inputs depth, state, hidden -> action, hidden)")
+    return 0
+
+
 def _print_summary(summary: dict, out_dir: str, quiet: bool) -> None:
     from policies.evaluate.report import metrics_table
 
@@ -293,7 +328,7 @@ def _print_summary(summary: dict, out_dir: str, quiet: bool) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``policies`` console script and ``python -m policies``."""
-    commands = {"train": cmd_train, "eval": cmd_eval, "select": cmd_select}
+    commands = {"train": cmd_train, "eval": cmd_eval, "select": cmd_select, "export": cmd_export}
     try:
         argv = sys.argv[1:] if argv is None else list(argv)
         args = build_parser().parse_args(argv)

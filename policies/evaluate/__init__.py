@@ -5,7 +5,9 @@
 - :mod:`policies.evaluate.run` - :func:`run_evaluation`, :func:`run_selection`, :func:`evaluate`,
   :func:`select_checkpoint`, :func:`summarize`;
 - :mod:`policies.evaluate.report` - metric tables, learning curves, comparison reports;
-- :mod:`policies.evaluate.plots` - trajectory maps and depth GIFs.
+- :mod:`policies.evaluate.plots` - trajectory maps and depth GIFs;
+- :mod:`policies.evaluate.video` - episode videos (depth beside the top-down map, MP4 / GIF) and the frames
+  of the Gymnasium envs' ``render()``.
 
 Names are imported on first use.
 """
@@ -38,6 +40,10 @@ _LAZY = {
     "EpisodePlotError": "policies.evaluate.plots",
     "plot_episode": "policies.evaluate.plots",
     "save_depth_gif": "policies.evaluate.plots",
+    "EpisodeFrames": "policies.evaluate.video",
+    "EpisodeRecorder": "policies.evaluate.video",
+    "VideoError": "policies.evaluate.video",
+    "VideoWriter": "policies.evaluate.video",
 }
 __all__ = sorted(_LAZY)
 

@@ -24,6 +24,7 @@ import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -61,22 +62,12 @@ class PolicySpec:
 class _CheckpointPolicy:
     def __init__(self, spec: PolicySpec) -> None:
         import torch
-        from tensordict import TensorDict
 
-        from augment import parse_stack
-        from policies.config import OBS_GROUPS, ModelConfig
-        from policies.models import DepthLSTMModel, DeterministicPolicy
+        from policies.models.export import DeterministicPolicy, load_checkpoint_model
 
         torch.set_num_threads(1)
-        saved = torch.load(spec.checkpoint, map_location="cpu", weights_only=True)
-        image = parse_stack(spec.augment, total_steps=1).image
-        size = spec.depth_size
-        obs = TensorDict({"depth": torch.zeros(1, 1, size, size), "state": torch.zeros(1, 5)}, batch_size=[1])
-        groups = {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)}
-        kwargs = ModelConfig(**spec.model).model_kwargs()
-        model = DepthLSTMModel(obs, groups, "actor", 2, **kwargs, image_augment=image if image.operators else None)
-        model.load_state_dict(saved["actor_state_dict"])
-        self.policy = DeterministicPolicy(model.eval())
+        model = load_checkpoint_model(spec.checkpoint, spec.model, spec.augment, spec.depth_size)
+        self.policy = DeterministicPolicy(model)
         self.torch = torch
 
     def begin(self, seed: int) -> None:
@@ -115,13 +106,21 @@ def build_policy(spec: PolicySpec):
 
 
 def run_episodes(
-    spec: PolicySpec, env_config, indices: Sequence[int], seed: int, keep: Sequence[int] = ()
+    spec: PolicySpec,
+    env_config,
+    indices: Sequence[int],
+    seed: int,
+    keep: Sequence[int] = (),
+    video: Sequence[int] = (),
+    video_dir: str | None = None,
 ) -> list[dict]:
     """Run episodes ``indices`` of ``env_config.episodes`` with one NavEnv; their records.
 
     Records: ``index``, ``episode_id``, ``scene_id``, ``termination``, ``seed`` and the task's metrics;
     those in ``keep`` also hold ``agent_xy`` (T+1, 2), ``goal_xy`` (2,) and, with pedestrians,
-    ``pedestrian_xy`` (T+1, n, 2), meters, world frame, as lists.
+    ``pedestrian_xy`` (T+1, n, 2), meters, world frame, as lists. Episodes in ``video`` are recorded
+    into ``video_dir/episode_XXXX.mp4`` (or ``.gif``, :class:`policies.evaluate.video.EpisodeRecorder`),
+    their records hold ``video``, the file's name; no frame is drawn for the others.
     """
     from policies.envs import NavEnv
 
@@ -133,11 +132,14 @@ def run_episodes(
             reset_seed = evaluation_episode_seed(seed, index)
             obs, info = env.reset(seed=reset_seed, options={"episode_index": int(index)})
             policy.begin(reset_seed)
+            recorder = _recorder(env, obs, info, video_dir, index) if index in video else None
             track, people = [info["position"][:2].tolist()], []
             if "pedestrian_positions" in info:
                 people.append(info["pedestrian_positions"][:, :2].tolist())
             while True:
                 obs, _, terminated, truncated, info = env.step(policy.act(obs))
+                if recorder is not None:
+                    recorder.add(obs, info)
                 if index in keep:
                     track.append(info["position"][:2].tolist())
                     if "pedestrian_positions" in info:
@@ -152,6 +154,8 @@ def run_episodes(
                 "seed": reset_seed,
                 **info.get("episode", {}),
             }
+            if recorder is not None:
+                record["video"] = recorder.close().name
             if index in keep:
                 record["agent_xy"] = track
                 record["goal_xy"] = env.episode.goal_position[:2].tolist()
@@ -161,6 +165,17 @@ def run_episodes(
     finally:
         env.close()
     return records
+
+
+def _recorder(env, obs, info, video_dir: str | None, index: int):
+    """The video recorder of episode ``index``, its first frame (the reset's) added."""
+    from policies.evaluate.video import EpisodeRecorder
+
+    if video_dir is None:
+        raise ConfigError("run_episodes: video episodes need a video_dir")
+    recorder = EpisodeRecorder(env, Path(video_dir) / f"episode_{int(index):04d}")
+    recorder.add(obs, info)
+    return recorder
 
 
 def evaluation_pool(workers: int) -> ProcessPoolExecutor | None:
@@ -183,18 +198,24 @@ def run_all(
     workers: int,
     keep: Sequence[int] = (),
     pool: ProcessPoolExecutor | None = None,
+    video: Sequence[int] = (),
+    video_dir: str | None = None,
 ) -> list[dict]:
     """Episodes ``0 .. count-1`` over ``workers`` processes (0: this process), records in index order.
 
-    ``pool``: an :func:`evaluation_pool` to run in (made and shut down here when None).
+    ``pool``: an :func:`evaluation_pool` to run in (made and shut down here when None); ``video``,
+    ``video_dir``: episodes recorded as videos (:func:`run_episodes`).
     """
     chunks = split_evenly(count, max(1, workers))
     if workers <= 0 or len(chunks) == 1:
-        return run_episodes(spec, env_config, range(count), seed, keep)
+        return run_episodes(spec, env_config, range(count), seed, keep, video, video_dir)
     own = pool is None
     pool = evaluation_pool(len(chunks)) if own else pool
     try:
-        futures = [pool.submit(run_episodes, spec, env_config, list(chunk), seed, list(keep)) for chunk in chunks]
+        futures = [
+            pool.submit(run_episodes, spec, env_config, list(chunk), seed, list(keep), list(video), video_dir)
+            for chunk in chunks
+        ]
         return [record for future in futures for record in future.result()]
     finally:
         if own:

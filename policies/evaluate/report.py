@@ -222,8 +222,11 @@ def metrics_table(
     return "\n".join(lines) + "\n"
 
 
-def write_metrics_markdown(path: str | Path, title: str, summary: Mapping, details: Mapping[str, object]) -> Path:
-    """``metrics.md`` of one evaluation: a title, the settings (``details``) and the metric table."""
+def write_metrics_markdown(
+    path: str | Path, title: str, summary: Mapping, details: Mapping[str, object], videos: Mapping[str, str] = ()
+) -> Path:
+    """``metrics.md`` of one evaluation: a title, the settings (``details``), the metric table and links
+    to the episode videos (``videos``: caption -> path relative to the file's folder)."""
     lines = [f"# {title}", ""]
     lines += [f"- {key}: {value}" for key, value in details.items()]
     lines += [
@@ -235,6 +238,8 @@ def write_metrics_markdown(path: str | Path, title: str, summary: Mapping, detai
     terminations = summary.get("terminations")
     if terminations:
         lines += ["Episode ends: " + ", ".join(f"{name} {count}" for name, count in terminations.items()), ""]
+    if videos:
+        lines += ["## Videos", "", *[f"- [{caption}]({link})" for caption, link in dict(videos).items()], ""]
     path = Path(path)
     path.write_text("\n".join(lines))
     return path

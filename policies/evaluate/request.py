@@ -37,6 +37,7 @@ class EvalRequest:
     seed: int = 0
     workers: int = 2
     plots: int = 4
+    video: int = 0
     episodes_file: str | None = None
     run_dir: str | None = None
     checkpoint: str | None = None
@@ -116,6 +117,7 @@ class EvalRequest:
             seed=args.seed,
             workers=args.workers,
             plots=0 if select else args.plots,
+            video=0 if select else getattr(args, "video", 0),
             episodes_file=args.episodes_file,
             run_dir=None if run_dir is None else str(run_dir),
             checkpoint=None if checkpoint is None else str(checkpoint),

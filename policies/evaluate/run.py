@@ -8,7 +8,9 @@ later ``policies eval RUN`` uses. Checkpoints are chosen on val1 and reported on
 
 Output folder of :func:`evaluate`: ``metrics.json`` (:func:`summarize` plus the settings),
 ``episodes.jsonl`` (one record per episode: index, ids, termination, metrics), ``metrics.md``,
-``trajectories/episode_XXXX.png`` (a few episodes, :func:`policies.evaluate.plots.plot_episode`).
+``trajectories/episode_XXXX.png`` (a few episodes, :func:`policies.evaluate.plots.plot_episode`) and,
+with ``video`` > 0, ``videos/episode_XXXX.mp4`` (depth beside the top-down map, :mod:`policies.evaluate.video`),
+linked from ``metrics.md`` and listed in ``metrics.json`` ``videos``.
 
 Layout inside a run folder::
 
@@ -39,7 +41,7 @@ from policies.evaluate.request import EvalRequest
 from policies.train.checkpoints import CHECKPOINT_NAME
 
 TRAJECTORY_KEYS = ("agent_xy", "goal_xy", "pedestrian_xy")
-NON_METRICS = ("index", "episode_id", "scene_id", "termination", "seed", *TRAJECTORY_KEYS)
+NON_METRICS = ("index", "episode_id", "scene_id", "termination", "seed", "video", *TRAJECTORY_KEYS)
 
 
 def summarize(records: Sequence[Mapping]) -> dict:
@@ -73,6 +75,7 @@ def evaluate(
     details: Mapping | None = None,
     navmeshes: Mapping | None = None,
     pool: ProcessPoolExecutor | None = None,
+    video: int = 0,
 ) -> dict:
     """Evaluate ``spec`` on every episode of ``env_config.episodes``; write the output folder.
 
@@ -88,6 +91,7 @@ def evaluate(
     details : extra settings written into metrics.json / metrics.md.
     navmeshes : scene id -> NavMesh for the plots (loaded from the env config's cache when missing).
     pool : an :func:`evaluation_pool` of ``workers`` processes to reuse (e.g. over checkpoints).
+    video : episodes recorded as videos (spread over the file like the plots), >= 0; 0 draws no frame.
 
     Returns
     -------
@@ -99,11 +103,17 @@ def evaluate(
         raise ConfigError("evaluate: the env config needs an episodes file (fixed episodes)")
     count = len(load_episodes(env_config.episodes))
     keep = sorted({int(round(k)) for k in np.linspace(0, count - 1, min(plots, count))}) if plots > 0 else []
-    start = time.perf_counter()
-    records = run_all(spec, env_config, count, seed, workers, keep, pool)
-    seconds = time.perf_counter() - start
+    filmed = sorted({int(round(k)) for k in np.linspace(0, count - 1, min(video, count))}) if video > 0 else []
     out = Path(out_dir)
+    start = time.perf_counter()
+    records = run_all(spec, env_config, count, seed, workers, keep, pool, filmed, str(out / "videos"))
+    seconds = time.perf_counter() - start
     out.mkdir(parents=True, exist_ok=True)
+    videos = {
+        f"episode {r['index']} ({r['scene_id']}, {r['termination']})": f"videos/{r['video']}"
+        for r in records
+        if "video" in r
+    }
     summary = {
         "label": label,
         **summarize(records),
@@ -117,12 +127,16 @@ def evaluate(
         "episodes_sha256": file_sha256(env_config.episodes),
         "wall_seconds": round(seconds, 2),
     }
+    if videos:
+        summary["videos"] = list(videos.values())
     (out / "metrics.json").write_text(json.dumps(summary, indent=2) + "\n")
     with open(out / "episodes.jsonl", "w") as handle:
         for record in records:
             handle.write(json.dumps({k: v for k, v in record.items() if k not in TRAJECTORY_KEYS}) + "\n")
     shown = {key: summary[key] for key in ("policy", "checkpoint", "task", "pedestrians", "seed", "episodes_file")}
-    write_metrics_markdown(out / "metrics.md", f"Evaluation: {label}", summary, {**dict(details or {}), **shown})
+    write_metrics_markdown(
+        out / "metrics.md", f"Evaluation: {label}", summary, {**dict(details or {}), **shown}, videos=videos
+    )
     _plot(records, env_config, out / "trajectories", navmeshes or {})
     return summary
 
@@ -248,6 +262,7 @@ def run_evaluation(request: EvalRequest) -> dict:
         plots=request.plots,
         label=label,
         details=_details(request, request.checkpoint, scenes),
+        video=request.video,
     )
 
 

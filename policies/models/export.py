@@ -1,4 +1,5 @@
-"""Export of a trained policy: :class:`DeterministicPolicy` and :func:`export_policy` (TorchScript).
+"""Export of a trained policy: :class:`DeterministicPolicy`, :func:`export_policy` (TorchScript),
+:func:`export_onnx` (ONNX) and :func:`load_checkpoint_model` (a run's checkpoint as a network).
 
 rsl-rl's own RNN export would drop the encoder; this module keeps the whole network (image augment's
 evaluation transform, encoder, LSTM, actor head) and returns the Gaussian mean (zero velocities, the
@@ -8,7 +9,9 @@ stop, where a learned stop head gives p >= 0.5).
 from __future__ import annotations
 
 import copy
+import json
 from pathlib import Path
+from typing import Mapping
 
 import torch
 from torch import nn
@@ -16,7 +19,10 @@ from torch import nn
 from policies.models.actor_critic import DepthLSTMModel
 from policies.models.distributions import deterministic_stop_action
 
-__all__ = ["DeterministicPolicy", "export_policy"]
+__all__ = ["DeterministicPolicy", "export_onnx", "export_policy", "load_checkpoint_model"]
+
+#: The name of the JSON metadata inside exported files (TorchScript extra file / ONNX metadata key).
+METADATA_NAME = "dynnav.json"
 
 
 class DeterministicPolicy(nn.Module):
@@ -67,11 +73,13 @@ class DeterministicPolicy(nn.Module):
         return weight.new_zeros(2, self.lstm.num_layers, batch_size, self.lstm.hidden_size)
 
 
-def export_policy(model: DepthLSTMModel, path: str | Path) -> torch.jit.ScriptModule:
+def export_policy(model: DepthLSTMModel, path: str | Path, metadata: Mapping | None = None) -> torch.jit.ScriptModule:
     """Trace :class:`DeterministicPolicy` of ``model`` on CPU and save it to ``path`` (TorchScript).
 
-    Load with ``torch.jit.load(path)``; call ``policy(depth, state, hidden)`` as
-    :class:`DeterministicPolicy`. Tracing records the augment's evaluation transform.
+    Load with ``torch.jit.load(path)`` (torch alone: no dynnav, no rsl-rl); call
+    ``policy(depth, state, hidden)`` as :class:`DeterministicPolicy`. Tracing records the augment's
+    evaluation transform. ``metadata`` (JSON-able) is stored as the extra file ``dynnav.json``
+    (``torch.jit.load(path, _extra_files={"dynnav.json": ""})``).
     """
     policy = DeterministicPolicy(model).cpu()
     example = (torch.rand(1, *policy.depth_shape), torch.zeros(1, policy.state_dim), policy.initial_hidden(1))
@@ -79,5 +87,80 @@ def export_policy(model: DepthLSTMModel, path: str | Path) -> torch.jit.ScriptMo
         traced = torch.jit.trace(policy, example)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    traced.save(str(path))
+    extra = {} if metadata is None else {METADATA_NAME: json.dumps(dict(metadata), sort_keys=True)}
+    traced.save(str(path), _extra_files=extra)
     return traced
+
+
+def export_onnx(model: DepthLSTMModel, path: str | Path, metadata: Mapping | None = None) -> Path:
+    """Export :class:`DeterministicPolicy` of ``model`` to ``path`` as ONNX (opset 18, batch 1, one file).
+
+    The file runs with onnxruntime alone: inputs ``depth`` [1, C, H, W], ``state`` [1, D] and ``hidden``
+    [2, num_layers, 1, rnn_hidden_dim] float32; outputs ``action`` [1, output_dim] and ``hidden_out``
+    (feed it back as the next ``hidden``; zeros at an episode start). ``metadata`` (JSON-able) is
+    stored under the model's metadata key ``dynnav.json``. Exporting needs the ``onnx`` extra (torch's
+    exporter uses onnxscript and onnx).
+    """
+    try:
+        import onnx
+    except ImportError:
+        raise ImportError("ONNX export needs onnx and onnxscript: pip install 'dynnav[onnx]'") from None
+    import logging
+    import warnings
+
+    policy = DeterministicPolicy(model).cpu()
+    example = (torch.rand(1, *policy.depth_shape), torch.zeros(1, policy.state_dim), policy.initial_hidden(1))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    registry = logging.getLogger("torch.onnx._internal.exporter._registration")  # "torchvision is not installed"
+    level = registry.level
+    registry.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings(), torch.no_grad():
+            warnings.simplefilter("ignore")  # the exporter's notes on the LSTM's flat weights and pytree internals
+            program = torch.onnx.export(
+                policy,
+                example,
+                input_names=["depth", "state", "hidden"],
+                output_names=["action", "hidden_out"],
+                opset_version=18,
+                dynamo=True,
+                external_data=False,
+                verbose=False,
+            )
+    finally:
+        registry.setLevel(level)
+    proto = program.model_proto
+    if metadata is not None:
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = METADATA_NAME, json.dumps(dict(metadata), sort_keys=True)
+    onnx.save_model(proto, str(path))
+    return path
+
+
+def load_checkpoint_model(
+    checkpoint: str | Path, model: Mapping, augment: str = "none", depth_size: int = 64
+) -> DepthLSTMModel:
+    """The network of a run's checkpoint (``model_XXXX.pt``), in evaluation mode, on CPU.
+
+    Parameters
+    ----------
+    checkpoint : the checkpoint file (rsl-rl's, ``actor_state_dict`` inside).
+    model : the run's ``ModelConfig`` fields (``config.yaml`` ``train.model``).
+    augment : the run's augment spec (its image part sizes the encoder; its evaluation transform,
+        e.g. the center crop, is applied inside the network).
+    depth_size : the depth frame side the run trained on, pixels.
+    """
+    from tensordict import TensorDict
+
+    from augment import parse_stack
+    from policies.config import OBS_GROUPS, ModelConfig
+
+    saved = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    image = parse_stack(augment, total_steps=1).image
+    obs = TensorDict({"depth": torch.zeros(1, 1, depth_size, depth_size), "state": torch.zeros(1, 5)}, batch_size=[1])
+    groups = {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)}
+    kwargs = ModelConfig(**model).model_kwargs()
+    network = DepthLSTMModel(obs, groups, "actor", 2, **kwargs, image_augment=image if image.operators else None)
+    network.load_state_dict(saved["actor_state_dict"])
+    return network.eval()
