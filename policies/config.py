@@ -48,7 +48,7 @@ from policies.errors import ConfigError
 from scenekit.seeding import derive_seed
 from scenekit.settings import check_int, checked_keys
 
-AUX_TASKS = ("inverse_dynamics", "cpca")
+AUX_TASKS = ("inverse_dynamics", "cpca", "stop")
 """Auxiliary tasks ``ModelConfig.aux`` may name (:mod:`policies.models.auxiliary`)."""
 
 
@@ -215,7 +215,8 @@ class ModelConfig:
     goal_proximity : 0 (the paper's) or, beyond the paper, a length scale in m (> 0): the state
         embedding also reads exp(-goal distance / scale), steep near the 0.2 m success radius.
     aux : opt-in auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated:
-        "inverse_dynamics", "cpca" (:mod:`policies.models.auxiliary`); default "" (none, the paper's).
+        "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``);
+        default "" (none, the paper's).
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0, default 0.1.
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
@@ -259,6 +260,9 @@ class ModelConfig:
             names = None
         _expect(self, "aux", names is not None, f"comma-separated names of {list(AUX_TASKS)}, each once, or ''")
         self.aux = ",".join(names)
+        _expect(
+            self, "aux", "stop" not in names or self.stop_prob > 0, "no 'stop' task without a stop head (stop_prob > 0)"
+        )
 
     def model_kwargs(self) -> dict:
         """Constructor arguments of :class:`policies.models.DepthLSTMModel` (all but ``preset``)."""

@@ -206,6 +206,8 @@ class DepthLSTMModel(nn.Module):
             tasks = parse_aux(aux)
         except ValueError as error:
             raise ModelError(str(error)) from None
+        if "stop" in tasks and self.stop_head is None:
+            raise ModelError("the 'stop' auxiliary task needs a stop head (stop_prob > 0)")
         self.aux = AuxiliaryLosses(tasks, rnn_hidden_dim, visual_features, output_dim, aux_coef) if tasks else None
         self._pending_value: tuple[TensorDict, torch.Tensor | None, torch.Tensor] | None = None
 
@@ -332,7 +334,11 @@ class DepthLSTMModel(nn.Module):
             raise ModelError("an update batch (masks given) needs the hidden states of its trajectories")
         padded, _ = self.rnn.rnn(torch.cat([visual, self.state_fc(state)], dim=-1), hidden_state)  # [T, traj, H]
         if self.aux is not None and torch.is_grad_enabled():
-            self._aux_loss = self.aux(padded, visual, state, masks, self._aux_generator_on(padded.device))
+            # the stop supervision trains the head even while the stop warms up (it does not act then)
+            stop_logits = self.stop_head(padded) if "stop" in self.aux.heads else None
+            self._aux_loss = self.aux(
+                padded, visual, state, masks, self._aux_generator_on(padded.device), stop_logits=stop_logits
+            )
         return unpad_trajectories(padded, masks)
 
     def _aux_generator_on(self, device: torch.device) -> torch.Generator:

@@ -11,6 +11,14 @@ theirs, adapted to continuous velocity actions:
   ``a_t .. a_{t+k-1}`` and must tell the true future embedding ``v_{t+k}`` (k = 1..``horizon``)
   from embeddings drawn elsewhere in the batch (binary cross-entropy, one negative per positive).
 
+And one for the learned stop (:mod:`policies.models.distributions`; needs the model's stop head):
+
+- ``"stop"`` (:class:`StopSupervision`): the stop head's logit is also trained to tell whether the
+  goal sensor reads less than the success radius (0.2 m, the paper's), a class-balanced binary
+  cross-entropy (near-goal steps are a few percent of all). The target comes from the agent's own
+  observation (the goal distance of the state), so it is self-supervised like the other two; it
+  gives the stop a dense signal instead of the rare +10 of a sampled stop at the goal.
+
 Both run on PPO's update minibatches (padded trajectories ``[T, N]`` with valid-step masks) and
 never across an episode boundary. The action ``a_t`` is read from the next observation's state,
 whose last two entries are the previous action (the environment's observation layout), so no
@@ -29,7 +37,16 @@ from torch import nn
 
 from policies.config import AUX_TASKS, parse_aux
 
-__all__ = ["AUX_TASKS", "ActionConditionedCPC", "AuxiliaryLosses", "InverseDynamics", "attach", "parse_aux"]
+__all__ = [
+    "AUX_TASKS",
+    "STOP_RADIUS",
+    "ActionConditionedCPC",
+    "AuxiliaryLosses",
+    "InverseDynamics",
+    "StopSupervision",
+    "attach",
+    "parse_aux",
+]
 
 
 class InverseDynamics(nn.Module):
@@ -91,6 +108,31 @@ class ActionConditionedCPC(nn.Module):
         return torch.stack(losses).mean() if losses else belief.new_zeros(())
 
 
+STOP_RADIUS = 0.2
+"""Goal distance (m) under which ``"stop"`` supervision says stop: the paper's success radius."""
+
+
+class StopSupervision(nn.Module):
+    """Class-balanced BCE of the stop logits against ``goal distance < radius`` (no parameters)."""
+
+    def __init__(self, radius: float = STOP_RADIUS) -> None:
+        super().__init__()
+        self.radius = float(radius)
+
+    def forward(self, stop_logits: torch.Tensor, state: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        """``stop_logits`` [T, N, 1], ``state`` [T, N, D] (goal distance first), ``masks`` [T, N] bool:
+        the mean of the positive and the negative steps' mean cross-entropy (either alone if the
+        batch has one kind)."""
+        logits = stop_logits.squeeze(-1)[masks]
+        near = state[..., 0][masks] < self.radius
+        parts = [
+            F.binary_cross_entropy_with_logits(logits[group], logits.new_full((int(group.sum()),), float(target)))
+            for group, target in ((near, 1.0), (~near, 0.0))
+            if bool(group.any())
+        ]
+        return torch.stack(parts).mean() if parts else logits.new_zeros(())
+
+
 class AuxiliaryLosses(nn.Module):
     """The chosen auxiliary heads and their weighted sum on one padded update batch.
 
@@ -110,14 +152,23 @@ class AuxiliaryLosses(nn.Module):
             self.heads["inverse_dynamics"] = InverseDynamics(belief_dim, visual_dim, action_dim)
         if "cpca" in self.tasks:
             self.heads["cpca"] = ActionConditionedCPC(belief_dim, visual_dim, action_dim)
+        if "stop" in self.tasks:
+            self.heads["stop"] = StopSupervision()
         self.last: dict[str, float] = {}
         """Each task's loss on the latest batch (for logging)."""
 
-    def forward(self, belief, visual, state, masks, generator: torch.Generator | None = None) -> torch.Tensor:
+    def forward(
+        self, belief, visual, state, masks, generator: torch.Generator | None = None, stop_logits=None
+    ) -> torch.Tensor:
         """``coef`` x the sum of the task losses; ``belief`` [T, N, H], ``visual`` [T, N, F], ``state``
-        [T, N, D] (its last ``action_dim`` entries at t+1 are ``a_t``), ``masks`` [T, N] bool."""
+        [T, N, D] (its last ``action_dim`` entries at t+1 are ``a_t``), ``masks`` [T, N] bool;
+        ``stop_logits`` [T, N, 1] the stop head on ``belief`` (needed by ``"stop"``)."""
         actions = state[1:, ..., -self.action_dim :]
         losses = {}
+        if "stop" in self.heads:
+            if stop_logits is None:
+                raise ValueError("the 'stop' auxiliary task needs the stop head's logits (a model with stop_prob > 0)")
+            losses["stop"] = self.heads["stop"](stop_logits, state, masks)
         if "inverse_dynamics" in self.heads:
             losses["inverse_dynamics"] = self.heads["inverse_dynamics"](belief, visual, actions, masks[:-1] & masks[1:])
         if "cpca" in self.heads:

@@ -143,3 +143,29 @@ def test_diagnostics_count_the_learned_stop():
     out = rollout_diagnostics(Storage())
     assert out["p_stop"] == pytest.approx(0.45, abs=1e-5)
     assert out["mean_stops_near_goal"] == pytest.approx(0.5)
+
+
+def test_stop_supervision_is_a_class_balanced_cross_entropy_on_the_goal_sensor():
+    from policies.models.auxiliary import STOP_RADIUS, AuxiliaryLosses
+
+    aux = AuxiliaryLosses(("stop",), belief_dim=4, visual_dim=3, coef=1.0)
+    distances = torch.tensor([0.1, 1.0, 2.0, 3.0, 0.5])  # one step within the 0.2 m radius
+    state = torch.zeros(5, 1, 5)
+    state[:, 0, 0] = distances
+    masks = torch.tensor([True, True, True, True, False]).reshape(5, 1)
+    logits = torch.zeros(5, 1, 1, requires_grad=True)
+    loss = aux(torch.zeros(5, 1, 4), torch.zeros(5, 1, 3), state, masks, stop_logits=logits)
+    assert STOP_RADIUS == 0.2 and loss.item() == pytest.approx(math.log(2.0), rel=1e-6)
+    loss.backward()
+    grad = logits.grad.flatten()
+    assert grad[0] < 0 < grad[1]  # raise the stop logit near the goal, lower it away from it
+    assert grad[0].item() == pytest.approx(-0.25) and grad[1].item() == pytest.approx(0.25 / 3)  # balanced
+    assert grad[4] == 0  # padding
+    with pytest.raises(ValueError, match="stop head"):
+        aux(torch.zeros(5, 1, 4), torch.zeros(5, 1, 3), state, masks)
+
+
+def test_the_stop_task_needs_a_stop_head():
+    with pytest.raises(ConfigError, match="stop head"):
+        ModelConfig(preset="cpu", aux="stop")
+    assert ModelConfig(preset="cpu", aux="stop", stop_prob=0.05).aux == "stop"

@@ -489,6 +489,15 @@ def test_a_learned_stop_trains_with_ppo_deterministically_and_the_fake_env_sees_
     assert not (torch.cat(env.seen) == 0).all(dim=-1).any()  # warming up: the stop head never stops
     assert torch.equal(runner.alg.actor.stop_head.weight, fresh)  # ... and does not learn
 
+    supervised = {**model, "aux": "stop"}
+    cfg = tiny_config(tmp_path, model=supervised, out_dir=str(tmp_path / "sup"), stop_warmup_steps=10**6)
+    env = ActionRecordingEnv(cfg.num_envs, SIZE, SIZE, max_episode_length=6)
+    recorder = Recorder()
+    runner = train(env, cfg, callbacks=[recorder])
+    assert not (torch.cat(env.seen) == 0).all(dim=-1).any()  # still warming up: no stop
+    assert not torch.equal(runner.alg.actor.stop_head.weight, fresh)  # but the supervision trains the head
+    assert "aux_stop" in recorder.stats[-1].losses
+
 
 def test_the_cpu_preset_names_its_departures_from_the_paper():
     from policies.config import RunConfig, preset_defaults
