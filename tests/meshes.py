@@ -36,3 +36,16 @@ def write_boxes(path, boxes) -> str:
     meshes = [trimesh.creation.box(bounds=np.array([b[:3], b[3:]], dtype=np.float64)) for b in boxes]
     trimesh.util.concatenate(meshes).export(path)
     return str(path)
+
+
+def room_boxes(width: float, depth: float, inside=(), x: float = 0.0, wall: float = 0.1, height: float = 2.5):
+    """Boxes ``(x0, y0, z0, x1, y1, z1)`` of a closed room [x, x + width] x [0, depth] m: a floor slab
+    whose top is z = 0, four walls ``wall`` thick and ``height`` high, then the ``inside`` boxes."""
+    return [
+        (x - wall, -wall, -0.1, x + width + wall, depth + wall, 0.0),
+        (x - wall, -wall, 0.0, x, depth + wall, height),
+        (x + width, -wall, 0.0, x + width + wall, depth + wall, height),
+        (x, -wall, 0.0, x + width, 0.0, height),
+        (x, depth, 0.0, x + width, depth + wall, height),
+        *inside,
+    ]

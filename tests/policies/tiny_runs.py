@@ -8,22 +8,11 @@ from pathlib import Path
 from policies.config import RunConfig, merge, preset_defaults
 from policies.envs.fake import FakeNavVecEnv
 from policies.train import run_training
+from tests.meshes import room_boxes as room
 from tests.meshes import write_boxes
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 DEPTH_SIZE = 40
-
-
-def room(width: float, depth: float, inside=(), wall: float = 0.1, height: float = 2.5) -> list[tuple]:
-    """A closed room [0, width] x [0, depth] m (floor top at z = 0) with ``inside`` boxes, as boxes."""
-    return [
-        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-        (-wall, -wall, 0.0, 0.0, depth + wall, height),
-        (width, -wall, 0.0, width + wall, depth + wall, height),
-        (0.0, -wall, 0.0, width, 0.0, height),
-        (0.0, depth, 0.0, width, depth + wall, height),
-        *inside,
-    ]
 
 
 def write_room(folder: Path) -> Path:

@@ -31,22 +31,11 @@ from policies.envs.tasks import (
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
 from scenekit.render.depth import DepthSensorSettings
 from scenekit.robot import LOCOBOT, RobotSpec
+from tests.meshes import room_boxes as room
 from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
 G = 9.8
-
-
-def room(width, depth, inside=(), wall=0.1, height=2.5):
-    """A closed room [0, width] x [0, depth] (floor top at z = 0) with ``inside`` boxes."""
-    return [
-        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-        (-wall, -wall, 0.0, 0.0, depth + wall, height),
-        (width, -wall, 0.0, width + wall, depth + wall, height),
-        (0.0, -wall, 0.0, width, 0.0, height),
-        (0.0, depth, 0.0, width, depth + wall, height),
-        *inside,
-    ]
 
 
 # ------------------------------------------------------------------ metrics as pure functions

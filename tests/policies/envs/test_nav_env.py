@@ -15,21 +15,11 @@ from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, ge
 from scenekit.navmesh import NavMeshSettings
 from scenekit.render.depth import DepthSensorSettings
 from scenekit.robot import RobotSpec
+from tests.meshes import room_boxes as room
 from tests.meshes import write_boxes
 
 DEPTH = DepthSensorSettings(width=32, height=32, num_threads=1)
 EASY = EpisodeSettings(ratio_threshold=1.0)  # keep straight episodes too: tiny rooms have few others
-
-
-def room(width, depth, inside=(), x=0.0, wall=0.1, height=2.5):
-    return [
-        (x - wall, -wall, -0.1, x + width + wall, depth + wall, 0.0),
-        (x - wall, -wall, 0.0, x, depth + wall, height),
-        (x + width, -wall, 0.0, x + width + wall, depth + wall, height),
-        (x, -wall, 0.0, x + width, 0.0, height),
-        (x, depth, 0.0, x + width, depth + wall, height),
-        *inside,
-    ]
 
 
 @pytest.fixture(scope="module")

@@ -21,6 +21,7 @@ from policies.envs import NavEnv, NavEnvConfig
 from policies.envs.tasks import TASKS, StepFacts, TaskSettings, make_task
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
 from scenekit.render.depth import DepthSensorSettings
+from tests.meshes import room_boxes as room
 from tests.meshes import write_boxes
 
 #: Every TaskSettings field off its default, and the reward weights pairwise distinct.
@@ -148,19 +149,6 @@ def test_every_task_is_built_with_the_given_settings():
 
 
 # ------------------------------------------------------------------ the environment, on tiny scenes
-def room(width, depth, inside=(), wall=0.1, height=2.5):
-    """Boxes of a closed room [0, width] x [0, depth] with a floor and four walls, plus ``inside``
-    (the pattern of tests/policies/envs/test_nav_env.py)."""
-    return [
-        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-        (-wall, -wall, 0.0, 0.0, depth + wall, height),
-        (width, -wall, 0.0, width + wall, depth + wall, height),
-        (0.0, -wall, 0.0, width, 0.0, height),
-        (0.0, depth, 0.0, width, depth + wall, height),
-        *inside,
-    ]
-
-
 @pytest.fixture(scope="module")
 def scenes(tmp_path_factory):
     folder = tmp_path_factory.mktemp("reward_scenes")

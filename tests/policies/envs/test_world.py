@@ -19,6 +19,7 @@ from policies.envs.proxy import (
 from policies.envs.world import World, WorldError, WorldSettings
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
+from tests.meshes import room_boxes as room
 
 R = 0.18  # LoCoBot radius, the navmesh default
 
@@ -34,18 +35,6 @@ def boxes_scene(boxes, name="room") -> Scene:
     return Scene.from_arrays(mesh.vertices, mesh.faces, name)
 
 
-def room(width=4.0, depth=3.0, inside=(), wall=0.1, height=2.5):
-    """Boxes of a closed room [0, width] x [0, depth] (floor slab top at z = 0) plus ``inside`` boxes."""
-    return [
-        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-        (-wall, -wall, 0.0, 0.0, depth + wall, height),
-        (width, -wall, 0.0, width + wall, depth + wall, height),
-        (0.0, -wall, 0.0, width, 0.0, height),
-        (0.0, depth, 0.0, width, depth + wall, height),
-        *inside,
-    ]
-
-
 TABLE = (1.6, 1.2, 0.0, 2.2, 1.8, 0.5)  # furniture in the agent's band
 LAMP = (3.0, 2.2, 1.5, 3.3, 2.5, 1.7)  # above the agent: no obstacle
 STEP = (0.5, 2.0, 0.0, 1.2, 3.0, 0.1)  # 0.1 m high: climbable
@@ -53,7 +42,7 @@ STEP = (0.5, 2.0, 0.0, 1.2, 3.0, 0.1)  # 0.1 m high: climbable
 
 @pytest.fixture(scope="module")
 def furnished():
-    scene = boxes_scene(room(inside=[TABLE, LAMP, STEP]))
+    scene = boxes_scene(room(4.0, 3.0, inside=[TABLE, LAMP, STEP]))
     navmesh = build_navmesh(scene)
     proxy = build_collision_proxy(scene, navmesh, 0)
     world = World()
@@ -232,7 +221,7 @@ def test_sliding_along_a_diagonal_wall_keeps_most_of_the_tangential_motion():
 def test_thousands_of_random_moves_never_penetrate_or_leave_the_island(furnished):
     scene, navmesh, proxy, world = furnished
     rng = np.random.default_rng(11)
-    obstacles = [room()[k] for k in range(1, 5)] + [TABLE]
+    obstacles = [room(4.0, 3.0)[k] for k in range(1, 5)] + [TABLE]
     xy, _ = world.place(navmesh.sample_navigable(rng, island=0)[:2])
     heading, hits = 0.0, 0
     for _ in range(3000):

@@ -21,7 +21,7 @@ from policies.evaluate.episodes import run_all, run_episodes, split_evenly
 from scenekit.episodes import EpisodeSettings, PointNavEpisode, save_episodes
 from scenekit.render.depth import DepthSensorSettings
 from scenekit.seeding import evaluation_episode_seed
-from tests.meshes import write_boxes
+from tests.meshes import room_boxes, write_boxes
 
 BASE_SEED = 5
 #: evaluation_episode_seed(5, k) for k = 0..3, pinned: a change of the derivation (the recipe, its
@@ -164,22 +164,11 @@ def fixed_episode(episode_id, scene="room.ply") -> PointNavEpisode:
     return PointNavEpisode(episode_id, scene, np.array([1.0, 1.0, 0.0]), 0.0, np.array([4.0, 3.0, 0.0]), 0.2)
 
 
-def room_boxes(width=5.0, depth=4.0, wall=0.1, height=2.5):
-    """A closed room [0, width] x [0, depth] (the pattern of tests/policies/envs/test_nav_env.py)."""
-    return [
-        (-wall, -wall, -0.1, width + wall, depth + wall, 0.0),
-        (-wall, -wall, 0.0, 0.0, depth + wall, height),
-        (width, -wall, 0.0, width + wall, depth + wall, height),
-        (0.0, -wall, 0.0, width, 0.0, height),
-        (0.0, depth, 0.0, width, depth + wall, height),
-    ]
-
-
 @pytest.fixture(scope="module")
 def room_config(tmp_path_factory):
     """SocialNav with 2 pedestrians on a file of 3 copies of one episode (only the seed tells them apart)."""
     folder = tmp_path_factory.mktemp("seed_room")
-    scene = write_boxes(folder / "room.ply", room_boxes())
+    scene = write_boxes(folder / "room.ply", room_boxes(5.0, 4.0))
     episodes = save_episodes([fixed_episode(f"copy{k}") for k in range(3)], folder / "episodes.json.gz")
     return NavEnvConfig(
         scenes=(scene,),
