@@ -93,11 +93,18 @@ PRESETS = {
             # habitat's head (tanh mean, state-dependent std) both learned slower
             "init_std": 1.0,
             "action_mean": "linear",
-            "stop_prob": 0.0,
-            "goal_proximity": 0.0,
+            # departs from the paper (results/learning/stop_head.md): a learned stop next to the
+            # velocity Gaussian, starting at p = 1e-4 everywhere (far-field stops compound over an
+            # episode), taught by the goal sensor (aux "stop") where the goal is within 0.2 m, and
+            # exp(-goal distance / 0.2 m) next to the state for a sharp stop boundary
+            "stop_prob": 1e-4,
+            "goal_proximity": 0.2,
+            "aux": "stop",
+            "aux_coef": 0.5,
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {
+            "stop_warmup_steps": 100_000,
             "num_envs": 16,
             "checkpoint_every": 10,
             "total_steps": 5_000_000,
@@ -117,6 +124,8 @@ PRESETS = {
             "action_mean": "linear",
             "stop_prob": 0.0,  # the paper's: velocities inside the stop box are the only stop
             "goal_proximity": 0.0,  # the paper's inputs: goal distance and heading as they are
+            "aux": "",  # no auxiliary task (the paper's)
+            "aux_coef": 0.1,
         },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
@@ -214,10 +223,11 @@ class ModelConfig:
         reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
     goal_proximity : 0 (the paper's) or, beyond the paper, a length scale in m (> 0): the state
         embedding also reads exp(-goal distance / scale), steep near the 0.2 m success radius.
-    aux : opt-in auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated:
+    aux : auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated (paper preset: none;
+        cpu preset: "stop"):
         "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``);
         default "" (none, the paper's).
-    aux_coef : weight of each auxiliary loss in the PPO loss, > 0, default 0.1.
+    aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (paper preset 0.1, cpu 0.5).
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
         (``bench/train_throughput.py`` measures the gain on a machine).
@@ -234,8 +244,8 @@ class ModelConfig:
     action_mean: str | None = None
     stop_prob: float | None = None
     goal_proximity: float | None = None
-    aux: str = ""
-    aux_coef: float = 0.1
+    aux: str | None = None
+    aux_coef: float | None = None
     precision: str = "fp32"
 
     def __post_init__(self) -> None:

@@ -181,10 +181,10 @@ class DepthLSTMModel(nn.Module):
             raise ModelError(f"init_std must be > 0, got {init_std}")
         if not 0 <= stop_prob < 1:
             raise ModelError(f"stop_prob must be in [0, 1), got {stop_prob}")
-        self.stop_head: nn.Linear | None = None
+        self.stop_head: StopHead | None = None
         self.stop_enabled = True  # False: the stop head neither stops nor learns (stop warm-up)
         if stop_prob > 0:
-            self.stop_head = nn.Linear(rnn_hidden_dim, 1)
+            self.stop_head = StopHead(rnn_hidden_dim)
             self.distribution = GaussianStopDistribution(output_dim, init_std=init_std)
         else:
             self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type="log")
@@ -195,8 +195,8 @@ class DepthLSTMModel(nn.Module):
         nn.init.zeros_(self.actor_head.bias)
         nn.init.zeros_(self.critic_head.bias)
         if self.stop_head is not None:  # starts near stop_prob everywhere, like the actor head near its mean 0
-            nn.init.orthogonal_(self.stop_head.weight, gain=0.01)
-            nn.init.constant_(self.stop_head.bias, stop_logit_bias(stop_prob))
+            nn.init.orthogonal_(self.stop_head.weight, gain=0.01 / StopHead.SCALE)
+            nn.init.constant_(self.stop_head.bias, stop_logit_bias(stop_prob) / StopHead.SCALE)
 
         self.seed = int(seed)
         self._generator: torch.Generator | None = None
@@ -442,6 +442,24 @@ def _single_step_lstm(device: torch.device) -> Iterator[None]:
         yield
     finally:
         torch.backends.mkldnn.enabled = previous
+
+
+class StopHead(nn.Linear):
+    """The stop logit from the LSTM output: ``SCALE x (W h + b)``, [..., H] -> [..., 1].
+
+    The logit must swing by ~10 between states far from the goal (p ~ 1e-4, since a per-step stop
+    probability compounds over a 500-step episode) and at it (p > 0.5 for the deterministic stop);
+    Adam moves each weight by about the learning rate per step, so the scale gives the logit a
+    ``SCALE``-times larger step than the velocity head's (``results/learning/stop_head.md``)."""
+
+    SCALE = 10.0
+
+    def __init__(self, in_features: int) -> None:
+        super().__init__(in_features, 1)
+        self.scale = self.SCALE  # an instance attribute, for TorchScript
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        return self.scale * nn.functional.linear(latent, self.weight, self.bias)
 
 
 class GoalProximity(nn.Module):

@@ -55,7 +55,7 @@ TRAIN_ERRORS = [
     (["--augment", "dyn:6+blur"], "'blur' is not an operator"),
     (["--augment", "dyn:six"], "needs a pedestrian count"),
     (["--preset", "gpu"], "unknown preset 'gpu'; valid presets: cpu, paper"),
-    (["--aux", "cpc"], "ModelConfig.aux: expected comma-separated names of ['inverse_dynamics', 'cpca']"),
+    (["--aux", "cpc"], "ModelConfig.aux: expected comma-separated names of ['inverse_dynamics', 'cpca', 'stop']"),
     (["--stop-prob", "1"], "ModelConfig.stop_prob: expected a number in [0, 1), got 1.0"),
     (["--stop-warmup=-1"], "expected a whole number of steps >= 0"),
     (["--steps", "0"], "expected a positive whole number of steps"),

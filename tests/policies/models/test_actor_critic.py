@@ -253,7 +253,8 @@ def test_goal_proximity_feeds_exp_of_minus_distance_over_scale_and_is_off_by_def
     out = GoalProximity(0.25)(state)
     assert torch.equal(out[:, :5], state)
     assert out[:, 5].tolist() == pytest.approx([1.0, math.exp(-2.0)])
-    plain, _ = make_model(**SMALL)
+    assert ModelConfig(preset="paper").goal_proximity == 0.0  # the paper's inputs
+    plain, _ = make_model(goal_proximity=0.0, **SMALL)
     assert [k for k in plain.state_dict() if k.startswith("state_fc")] == ["state_fc.0.weight", "state_fc.0.bias"]
     model, env = make_model(goal_proximity=0.25, **SMALL)
     assert model.state_fc[1].in_features == model.state_dim + 1

@@ -76,14 +76,16 @@ def test_deterministic_action_is_zero_where_the_stop_is_likelier_than_not():
 
 def make_model(stop_prob, seed=0):
     env = FakeNavVecEnv(4, 40, 40, max_episode_length=5, seed=seed)
-    kwargs = {**ModelConfig(preset="cpu", stop_prob=stop_prob).model_kwargs(), **SMALL}
+    config = ModelConfig(preset="cpu", stop_prob=stop_prob, aux="stop" if stop_prob > 0 else "")
+    kwargs = {**config.model_kwargs(), **SMALL}
     torch.manual_seed(seed)
     return DepthLSTMModel(env.get_observations(), GROUPS, "actor", 2, **kwargs), env
 
 
-def test_stop_head_is_off_by_default_in_both_presets_and_validated():
-    for preset in ("paper", "cpu"):
-        assert ModelConfig(preset=preset).stop_prob == 0.0
+def test_stop_head_is_off_in_the_paper_preset_on_in_the_cpu_preset_and_validated():
+    paper, cpu = ModelConfig(preset="paper"), ModelConfig(preset="cpu")
+    assert (paper.stop_prob, paper.aux, paper.goal_proximity) == (0.0, "", 0.0)  # the paper's head and inputs
+    assert (cpu.stop_prob, cpu.aux, cpu.goal_proximity) == (1e-4, "stop", 0.2)  # stop_head.md's recipe
     model, _ = make_model(0.0)
     assert model.stop_head is None and not isinstance(model.distribution, GaussianStopDistribution)
     with pytest.raises(ConfigError, match="stop_prob"):
@@ -110,7 +112,8 @@ def test_model_stops_at_its_initial_probability_and_the_stop_logit_learns_from_t
     model(obs, stochastic_output=True)
     model.get_output_log_prob(actions)[0].backward()  # raising a stop's log-prob raises the stop logit
     p = model.output_distribution_params[2][0].item()
-    assert model.stop_head.bias.grad.item() == pytest.approx(1 - p, rel=1e-4)  # d log sigmoid(logit) / d bias
+    scale = model.stop_head.scale  # logit = scale x (W h + b)
+    assert model.stop_head.bias.grad.item() == pytest.approx(scale * (1 - p), rel=1e-4)  # d log sigmoid / d bias
 
 
 def test_deterministic_model_and_export_stop_where_the_stop_head_says_so():
@@ -167,5 +170,7 @@ def test_stop_supervision_is_a_class_balanced_cross_entropy_on_the_goal_sensor()
 
 def test_the_stop_task_needs_a_stop_head():
     with pytest.raises(ConfigError, match="stop head"):
-        ModelConfig(preset="cpu", aux="stop")
+        ModelConfig(preset="paper", aux="stop")
+    with pytest.raises(ConfigError, match="stop head"):
+        ModelConfig(preset="cpu", stop_prob=0.0)  # the cpu preset's "stop" task needs the head
     assert ModelConfig(preset="cpu", aux="stop", stop_prob=0.05).aux == "stop"

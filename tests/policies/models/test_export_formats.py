@@ -117,7 +117,9 @@ def network(preset: str, recorded) -> DepthLSTMModel:
             model(TensorDict({"depth": torch.from_numpy(depth[None]), "state": torch.from_numpy(state[None])}, [1]))
         logits = np.sort(latents)
         middle = max(range(3, STEPS - 3), key=lambda k: logits[k + 1] - logits[k])  # the widest gap near the median
-        model.stop_head.bias.fill_(-(logits[middle] + logits[middle + 1]) / 2)
+        model.stop_head.bias.fill_(
+            -(logits[middle] + logits[middle + 1]) / 2 / model.stop_head.scale
+        )  # logit = scale x (.)
     model._forward_hooks.clear()
     model.stop_head._forward_hooks.clear()
     return model

@@ -458,8 +458,9 @@ def test_auxiliary_tasks_train_with_ppo_and_report_their_losses(tmp_path):
     fresh = build_runner(tiny_env(cfg), cfg).alg.actor.aux.heads["inverse_dynamics"].net[0].weight
     assert not torch.equal(head, fresh)  # the optimizer stepped the auxiliary heads
     plain = Recorder()
-    train(tiny_env(cfg), tiny_config(tmp_path, out_dir=str(tmp_path / "plain")), callbacks=[plain])
-    assert not any(key.startswith("aux_") for key in plain.stats[-1].losses)  # off by default
+    paper_sized = {**TINY_MODEL, "preset": "paper", "encoder": "nature_cnn"}
+    train(tiny_env(cfg), tiny_config(tmp_path, out_dir=str(tmp_path / "plain"), model=paper_sized), callbacks=[plain])
+    assert not any(key.startswith("aux_") for key in plain.stats[-1].losses)  # off in the paper preset
 
 
 def test_a_learned_stop_trains_with_ppo_deterministically_and_the_fake_env_sees_zero_velocities(tmp_path):
@@ -468,7 +469,7 @@ def test_a_learned_stop_trains_with_ppo_deterministically_and_the_fake_env_sees_
             self.seen = getattr(self, "seen", []) + [actions.clone()]
             return super().step(actions)
 
-    model = {**TINY_MODEL, "stop_prob": 0.3}
+    model = {**TINY_MODEL, "stop_prob": 0.3, "aux": ""}  # the learned stop alone, without its supervision
     weights = []
     for name in ("a", "b"):
         cfg = tiny_config(tmp_path, model=model, out_dir=str(tmp_path / name))
