@@ -93,18 +93,16 @@ PRESETS = {
             # habitat's head (tanh mean, state-dependent std) both learned slower
             "init_std": 1.0,
             "action_mean": "linear",
-            # departs from the paper (results/learning/stop_head.md): a learned stop next to the
-            # velocity Gaussian, starting at p = 1e-4 everywhere (far-field stops compound over an
-            # episode), taught by the goal sensor (aux "stop") where the goal is within 0.2 m, and
-            # exp(-goal distance / 0.2 m) next to the state for a sharp stop boundary
-            "stop_prob": 1e-4,
-            "goal_proximity": 0.2,
-            "aux": "stop",
-            "aux_coef": 0.5,
+            # the paper's stop (velocities inside the box) and inputs. The learned stop
+            # (stop_prob > 0, goal_proximity, aux "stop", stop_warmup_steps) is opt-in until it
+            # beats this head at equal steps: results/learning/stop_head.md
+            "stop_prob": 0.0,
+            "goal_proximity": 0.0,
+            "aux": "",
+            "aux_coef": 0.1,
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {
-            "stop_warmup_steps": 100_000,
             "num_envs": 16,
             "checkpoint_every": 10,
             "total_steps": 5_000_000,
@@ -224,10 +222,10 @@ class ModelConfig:
     goal_proximity : 0 (the paper's) or, beyond the paper, a length scale in m (> 0): the state
         embedding also reads exp(-goal distance / scale), steep near the 0.2 m success radius.
     aux : auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated (paper preset: none;
-        cpu preset: "stop"):
+        cpu preset: none):
         "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``);
         default "" (none, the paper's).
-    aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (paper preset 0.1, cpu 0.5).
+    aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (both presets 0.1).
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
         (``bench/train_throughput.py`` measures the gain on a machine).

@@ -82,10 +82,10 @@ def make_model(stop_prob, seed=0):
     return DepthLSTMModel(env.get_observations(), GROUPS, "actor", 2, **kwargs), env
 
 
-def test_stop_head_is_off_in_the_paper_preset_on_in_the_cpu_preset_and_validated():
-    paper, cpu = ModelConfig(preset="paper"), ModelConfig(preset="cpu")
-    assert (paper.stop_prob, paper.aux, paper.goal_proximity) == (0.0, "", 0.0)  # the paper's head and inputs
-    assert (cpu.stop_prob, cpu.aux, cpu.goal_proximity) == (1e-4, "stop", 0.2)  # stop_head.md's recipe
+def test_stop_head_is_off_by_default_in_both_presets_and_validated():
+    for preset in ("paper", "cpu"):  # the paper's head and inputs (the learned stop is opt-in)
+        config = ModelConfig(preset=preset)
+        assert (config.stop_prob, config.aux, config.goal_proximity) == (0.0, "", 0.0)
     model, _ = make_model(0.0)
     assert model.stop_head is None and not isinstance(model.distribution, GaussianStopDistribution)
     with pytest.raises(ConfigError, match="stop_prob"):
@@ -171,6 +171,4 @@ def test_stop_supervision_is_a_class_balanced_cross_entropy_on_the_goal_sensor()
 def test_the_stop_task_needs_a_stop_head():
     with pytest.raises(ConfigError, match="stop head"):
         ModelConfig(preset="paper", aux="stop")
-    with pytest.raises(ConfigError, match="stop head"):
-        ModelConfig(preset="cpu", stop_prob=0.0)  # the cpu preset's "stop" task needs the head
     assert ModelConfig(preset="cpu", aux="stop", stop_prob=0.05).aux == "stop"
