@@ -226,6 +226,8 @@ class ModelConfig:
         "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``);
         default "" (none, the paper's).
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (both presets 0.1).
+    aux_stop_radius : goal distance (m, > 0) under which the "stop" task's target is "stop"; default
+        0.2, the paper's success radius (a smaller one puts the learned boundary's soft edge inside it).
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
         (``bench/train_throughput.py`` measures the gain on a machine).
@@ -244,6 +246,7 @@ class ModelConfig:
     goal_proximity: float | None = None
     aux: str | None = None
     aux_coef: float | None = None
+    aux_stop_radius: float = 0.2
     precision: str = "fp32"
 
     def __post_init__(self) -> None:
@@ -262,6 +265,7 @@ class ModelConfig:
         _expect(self, "stop_prob", 0 <= self.stop_prob < 1, "a number in [0, 1)")
         _expect(self, "goal_proximity", self.goal_proximity >= 0, "a length in m >= 0")
         _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
+        _expect(self, "aux_stop_radius", self.aux_stop_radius > 0, "a length in m > 0")
         try:
             names = parse_aux(self.aux)
         except ValueError:

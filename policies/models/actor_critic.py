@@ -104,7 +104,8 @@ class DepthLSTMModel(nn.Module):
         ``exp(-d / goal_proximity)`` of the goal distance ``d`` (the first state entry), a bounded
         rescaling of the same input that is steep where the stop decision is (:class:`GoalProximity`).
     aux : auxiliary tasks, comma-separated names of :data:`policies.models.auxiliary.AUX_TASKS`
-        ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each.
+        ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each;
+        ``aux_stop_radius`` (m) is where the "stop" task's target switches.
     seed : seed of the generator for the action noise.
     image_augment : sizes the encoder (its ``output_shape``) and, under ``model.eval()``, transforms the
         frames deterministically (e.g. the center crop). In training mode the frames must already be
@@ -131,6 +132,7 @@ class DepthLSTMModel(nn.Module):
         goal_proximity: float = 0.0,
         aux: str = "",
         aux_coef: float = 0.1,
+        aux_stop_radius: float = 0.2,
         seed: int = 0,
         image_augment: ImageAugment | None = None,
         precision: str = "fp32",
@@ -208,7 +210,11 @@ class DepthLSTMModel(nn.Module):
             raise ModelError(str(error)) from None
         if "stop" in tasks and self.stop_head is None:
             raise ModelError("the 'stop' auxiliary task needs a stop head (stop_prob > 0)")
-        self.aux = AuxiliaryLosses(tasks, rnn_hidden_dim, visual_features, output_dim, aux_coef) if tasks else None
+        self.aux = (
+            AuxiliaryLosses(tasks, rnn_hidden_dim, visual_features, output_dim, aux_coef, aux_stop_radius)
+            if tasks
+            else None
+        )
         self._pending_value: tuple[TensorDict, torch.Tensor | None, torch.Tensor] | None = None
 
     # ----- forward passes -----

@@ -14,7 +14,7 @@ theirs, adapted to continuous velocity actions:
 And one for the learned stop (:mod:`policies.models.distributions`; needs the model's stop head):
 
 - ``"stop"`` (:class:`StopSupervision`): the stop head's logit is also trained to tell whether the
-  goal sensor reads less than the success radius (0.2 m, the paper's), a class-balanced binary
+  goal sensor reads less than ``stop_radius`` (default 0.2 m, the paper's success radius), a class-balanced binary
   cross-entropy (near-goal steps are a few percent of all). The target comes from the agent's own
   observation (the goal distance of the state), so it is self-supervised like the other two; it
   gives the stop a dense signal instead of the rare +10 of a sampled stop at the goal.
@@ -142,9 +142,18 @@ class AuxiliaryLosses(nn.Module):
     belief_dim, visual_dim : LSTM output and visual embedding sizes.
     action_dim : action size; the actions are the last ``action_dim`` entries of the flat state.
     coef : weight of each task's loss in the PPO loss, > 0.
+    stop_radius : the ``"stop"`` task's goal distance under which it says stop, m (> 0).
     """
 
-    def __init__(self, tasks, belief_dim: int, visual_dim: int, action_dim: int = 2, coef: float = 0.1) -> None:
+    def __init__(
+        self,
+        tasks,
+        belief_dim: int,
+        visual_dim: int,
+        action_dim: int = 2,
+        coef: float = 0.1,
+        stop_radius: float = STOP_RADIUS,
+    ) -> None:
         super().__init__()
         self.tasks, self.action_dim, self.coef = tuple(tasks), int(action_dim), float(coef)
         self.heads = nn.ModuleDict()
@@ -153,7 +162,7 @@ class AuxiliaryLosses(nn.Module):
         if "cpca" in self.tasks:
             self.heads["cpca"] = ActionConditionedCPC(belief_dim, visual_dim, action_dim)
         if "stop" in self.tasks:
-            self.heads["stop"] = StopSupervision()
+            self.heads["stop"] = StopSupervision(stop_radius)
         self.last: dict[str, float] = {}
         """Each task's loss on the latest batch (for logging)."""
 

@@ -172,3 +172,25 @@ def test_the_stop_task_needs_a_stop_head():
     with pytest.raises(ConfigError, match="stop head"):
         ModelConfig(preset="paper", aux="stop")
     assert ModelConfig(preset="cpu", aux="stop", stop_prob=0.05).aux == "stop"
+
+
+def test_the_stop_supervision_radius_is_a_setting():
+    from policies.models.auxiliary import AuxiliaryLosses
+
+    state = torch.zeros(2, 1, 5)
+    state[:, 0, 0] = torch.tensor([0.05, 0.15])
+    masks = torch.ones(2, 1, dtype=torch.bool)
+    for radius, near in ((0.2, [True, True]), (0.1, [True, False])):
+        logits = torch.zeros(2, 1, 1, requires_grad=True)
+        AuxiliaryLosses(("stop",), 4, 3, coef=1.0, stop_radius=radius)(
+            torch.zeros(2, 1, 4), torch.zeros(2, 1, 3), state, masks, stop_logits=logits
+        ).backward()
+        assert (logits.grad.flatten() < 0).tolist() == near  # raise the logit only within the radius
+    model, _ = make_model(0.05)
+    assert model.aux.heads["stop"].radius == 0.2  # the paper's success radius by default
+    assert (
+        ModelConfig(preset="cpu", stop_prob=0.05, aux="stop", aux_stop_radius=0.1).model_kwargs()["aux_stop_radius"]
+        == 0.1
+    )
+    with pytest.raises(ConfigError, match="aux_stop_radius"):
+        ModelConfig(preset="cpu", aux_stop_radius=0.0)
