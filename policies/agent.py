@@ -26,45 +26,15 @@ from pathlib import Path
 import numpy as np
 
 from policies.errors import UsageError
+from policies.evaluate.request import resolve_run
 
-__all__ = ["EXPORT_FORMATS", "Agent", "AgentError", "deployment_metadata", "export_run", "resolve_run"]
+__all__ = ["EXPORT_FORMATS", "Agent", "AgentError", "deployment_metadata", "export_run"]
 
 EXPORT_FORMATS = ("torchscript", "onnx")
 
 
 class AgentError(ValueError):
     """A bad ``act`` input: the message names the argument, the expected and the received value."""
-
-
-def resolve_run(target: str | Path, checkpoint: str = "auto"):
-    """``(run folder, RunConfig, checkpoint file)`` of a run folder or a checkpoint file inside one.
-
-    ``checkpoint`` (run folders only): "auto" (``selected.json``, else the newest), "latest",
-    "selected" or ``model_XXXX`` (``policies.evaluate.request.pick_checkpoint``).
-
-    Raises
-    ------
-    UsageError
-        No such folder or file, no ``config.yaml`` next to the checkpoints, no such checkpoint.
-    """
-    from policies.config import RunConfig
-    from policies.errors import ConfigError
-    from policies.evaluate.request import pick_checkpoint
-
-    target = Path(target)
-    if target.is_file():
-        run_dir, chosen = target.parent.parent, target
-    elif target.is_dir():
-        run_dir, chosen = target, None
-    else:
-        raise UsageError(f"{target}: no such run folder or checkpoint file")
-    if not (run_dir / "config.yaml").is_file():
-        raise UsageError(f"{run_dir}: not a training run folder (no config.yaml)")
-    try:
-        run = RunConfig.from_yaml(run_dir / "config.yaml")
-    except ConfigError as error:
-        raise UsageError(str(error)) from None
-    return run_dir, run, chosen if chosen is not None else pick_checkpoint(run_dir, checkpoint)
 
 
 def _env_facts(depth_size: int):

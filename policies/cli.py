@@ -304,7 +304,8 @@ def cmd_select(args: argparse.Namespace) -> int:
 def cmd_export(args: argparse.Namespace) -> int:
     import importlib.util
 
-    from policies.agent import EXPORT_FORMATS, export_run, resolve_run
+    from policies.agent import EXPORT_FORMATS, export_run
+    from policies.evaluate.request import resolve_run
 
     if args.format not in EXPORT_FORMATS:
         raise UsageError(f"unknown --format {args.format!r}; valid formats: {', '.join(EXPORT_FORMATS)}")

@@ -18,7 +18,37 @@ from policies.errors import ConfigError, UsageError
 from policies.evaluate.episodes import BASELINES
 from policies.train.checkpoints import CHECKPOINT_NAME, latest_checkpoint
 
-__all__ = ["EvalRequest", "pick_checkpoint"]
+__all__ = ["EvalRequest", "pick_checkpoint", "resolve_run"]
+
+
+def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
+    """``(run folder, RunConfig, checkpoint file)`` of a run folder or a checkpoint file inside one.
+
+    ``checkpoint`` (run folders only): "auto" (``selected.json``, else the newest), "latest",
+    "selected" or ``model_XXXX`` (:func:`pick_checkpoint`); None: none is picked (the file is None
+    for a run folder).
+
+    Raises
+    ------
+    UsageError
+        No such folder or file, no (readable) ``config.yaml`` next to the checkpoints, no such checkpoint.
+    """
+    target = Path(target)
+    if target.is_file():
+        run_dir, chosen = target.parent.parent, target
+    elif target.is_dir():
+        run_dir, chosen = target, None
+    else:
+        raise UsageError(f"{target}: no such run folder or checkpoint file")
+    if not (run_dir / "config.yaml").is_file():
+        raise UsageError(f"{run_dir}: not a training run folder (no config.yaml)")
+    try:
+        run = RunConfig.from_yaml(run_dir / "config.yaml")
+    except ConfigError as error:
+        raise UsageError(str(error)) from None
+    if chosen is None and checkpoint is not None:
+        chosen = pick_checkpoint(run_dir, checkpoint)
+    return run_dir, run, chosen
 
 
 @dataclass
@@ -59,18 +89,7 @@ class EvalRequest:
         if baseline is not None and baseline not in BASELINES:
             raise UsageError(f"unknown baseline {baseline!r}; valid baselines: {', '.join(BASELINES)}")
         if args.target is not None:
-            target = Path(args.target)
-            if target.is_file():
-                run_dir, checkpoint = target.parent.parent, target
-            elif target.is_dir():
-                run_dir = target
-            else:
-                raise UsageError(f"{target}: no such run folder or checkpoint file")
-            if not (run_dir / "config.yaml").is_file():
-                raise UsageError(f"{run_dir}: not a training run folder (no config.yaml)")
-            run = RunConfig.from_yaml(run_dir / "config.yaml")
-            if checkpoint is None and not select:
-                checkpoint = pick_checkpoint(run_dir, args.checkpoint)
+            run_dir, run, checkpoint = resolve_run(args.target, None if select else args.checkpoint)
             if select and latest_checkpoint(run_dir) is None:
                 raise UsageError(f"{run_dir}: no checkpoints to select from (checkpoints/model_XXXX.pt)")
         task = args.task or (run.task if run else "pointnav")

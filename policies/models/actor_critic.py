@@ -250,31 +250,26 @@ class DepthLSTMModel(nn.Module):
                 return mean
             self.distribution.update(mean)
             return mean + self.distribution.std * self._draw_noise(mean.shape)
-        stop_logit = self.stop_head(latent)
-        if not self.stop_enabled:  # p ~ 1e-13, no gradient: the paper's head with storage of the same shape
-            stop_logit = torch.full_like(stop_logit.detach(), -30.0)
+        if self.stop_enabled:
+            stop_logit = self.stop_head(latent)
+        else:  # p ~ 1e-13, no gradient: the paper's head with storage of the same shape
+            stop_logit = latent.new_full((*latent.shape[:-1], 1), -30.0)
         if not stochastic_output:
             return deterministic_stop_action(mean, stop_logit)
         self.distribution.update(mean, stop_logit)
-        return self.distribution.sample_with(self._draw_noise(mean.shape), self._draw_uniform(stop_logit.shape))
+        return self.distribution.sample_with(
+            self._draw_noise(mean.shape), self._draw_noise(stop_logit.shape, uniform=True)
+        )
 
     def mean_of(self, head: torch.Tensor) -> torch.Tensor:
         """The Gaussian's mean from the actor head's output: itself, or its ``tanh`` (``action_mean``)."""
         return torch.tanh(head) if self.action_mean == "tanh" else head
 
-    def _draw_noise(self, shape: Sequence[int]) -> torch.Tensor:
-        """Standard-normal draws of ``shape`` (``[..., output_dim]``) from the model's generator."""
+    def _draw_noise(self, shape: Sequence[int], uniform: bool = False) -> torch.Tensor:
+        """Standard-normal (or, with ``uniform``, [0, 1)) draws of ``shape`` from the model's generator."""
         weight = self.actor_head.weight
-        return torch.randn(
-            tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype
-        )
-
-    def _draw_uniform(self, shape: Sequence[int]) -> torch.Tensor:
-        """Uniform [0, 1) draws of ``shape`` from the model's generator (the stop branch's)."""
-        weight = self.actor_head.weight
-        return torch.rand(
-            tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype
-        )
+        draw = torch.rand if uniform else torch.randn
+        return draw(tuple(shape), generator=self._generator_on(weight.device), device=weight.device, dtype=weight.dtype)
 
     def take_value(self, obs: TensorDict, masks: torch.Tensor | None) -> torch.Tensor | None:
         """The value of the last forward pass if it was on this ``obs`` object (and masks), else None.
