@@ -31,7 +31,7 @@ from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from policies.models import ImageAugment
 from policies.train.callbacks import PedestrianCurriculum, ProgressBar, ProgressLog, TimeLimit, TimeLimitReached
-from policies.train.checkpoints import checkpoint_path, latest_checkpoint, resume_checkpoint
+from policies.train.checkpoints import checkpoint_path, latest_checkpoint, remove_stale_temporaries, resume_checkpoint
 from policies.train.distributed import Distributed
 from policies.train.loop import IterationCallback, NavRunner, PhaseThreads, build_runner
 from scenekit.seeding import augment_seed, derive_seed, environment_seed
@@ -71,6 +71,7 @@ def train(
     writer = dist.rank == 0
     if writer:
         out.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(out)  # a checkpoint a killed run was writing
         if run is not None:
             run.write_yaml(out / "config.yaml", resolved or {})
         else:

@@ -3,6 +3,8 @@
 import math
 import os
 import socket
+import subprocess
+import sys
 import time
 
 import pytest
@@ -302,6 +304,22 @@ def test_a_save_killed_midway_leaves_the_previous_checkpoint_intact(tmp_path, mo
         runner.save(str(path))
     assert path.read_bytes() == good
     assert latest_checkpoint(cfg.out_dir) == path
+
+
+def test_resume_removes_the_half_written_checkpoint_of_a_dead_run_and_keeps_a_live_writers(tmp_path):
+    cfg = tiny_config(tmp_path, updates=2, checkpoint_every=2)
+    train(tiny_env(cfg), cfg)
+    folder = tmp_path / "run" / "checkpoints"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()  # its pid no longer runs
+    stale = folder / f".model_0004.pt.{dead.pid}.tmp"
+    live = folder / f".model_0004.pt.{os.getppid()}.tmp"
+    stale.write_bytes(b"partial")
+    live.write_bytes(b"partial")
+    longer = tiny_config(tmp_path, updates=3, checkpoint_every=2)
+    train(tiny_env(longer), longer, resume=True)
+    assert not stale.exists() and live.exists()
+    assert sorted(p.name for p in folder.iterdir() if not p.name.startswith(".")) == ["model_0002.pt", "model_0003.pt"]
 
 
 def test_a_checkpoint_of_another_model_size_fails_with_config_error(tmp_path):
