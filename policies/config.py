@@ -48,7 +48,7 @@ from policies.errors import ConfigError
 from scenekit.seeding import derive_seed
 from scenekit.settings import check_int, checked_keys
 
-AUX_TASKS = ("inverse_dynamics", "cpca", "stop")
+AUX_TASKS = ("inverse_dynamics", "cpca", "stop", "stop_box")
 """Auxiliary tasks ``ModelConfig.aux`` may name (:mod:`policies.models.auxiliary`)."""
 
 
@@ -223,10 +223,11 @@ class ModelConfig:
         embedding also reads exp(-goal distance / scale), steep near the 0.2 m success radius.
     aux : auxiliary tasks beyond the paper (Ye et al. 2020), comma-separated (paper preset: none;
         cpu preset: none):
-        "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``);
+        "inverse_dynamics", "cpca", "stop" (:mod:`policies.models.auxiliary`; "stop" needs ``stop_prob > 0``),
+        "stop_box" (the paper's head: the Gaussian's mean is pulled into the stop box near the goal);
         default "" (none, the paper's).
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (both presets 0.1).
-    aux_stop_radius : goal distance (m, > 0) under which the "stop" task's target is "stop"; default
+    aux_stop_radius : goal distance (m, > 0) under which the "stop" and "stop_box" tasks' target is "stop"; default
         0.2, the paper's success radius (a smaller one puts the learned boundary's soft edge inside it).
     precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
         "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast

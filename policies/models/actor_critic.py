@@ -105,7 +105,7 @@ class DepthLSTMModel(nn.Module):
         rescaling of the same input that is steep where the stop decision is (:class:`GoalProximity`).
     aux : auxiliary tasks, comma-separated names of :data:`policies.models.auxiliary.AUX_TASKS`
         ("" for none, the paper's); trained on PPO's update batches with weight ``aux_coef`` each;
-        ``aux_stop_radius`` (m) is where the "stop" task's target switches.
+        ``aux_stop_radius`` (m) is where the "stop" and "stop_box" tasks' target switches.
     seed : seed of the generator for the action noise.
     image_augment : sizes the encoder (its ``output_shape``) and, under ``model.eval()``, transforms the
         frames deterministically (e.g. the center crop). In training mode the frames must already be
@@ -337,8 +337,15 @@ class DepthLSTMModel(nn.Module):
         if self.aux is not None and torch.is_grad_enabled():
             # the stop supervision trains the head even while the stop warms up (it does not act then)
             stop_logits = self.stop_head(padded) if "stop" in self.aux.heads else None
+            means = self.mean_of(self.actor_head(padded)) if "stop_box" in self.aux.heads else None
             self._aux_loss = self.aux(
-                padded, visual, state, masks, self._aux_generator_on(padded.device), stop_logits=stop_logits
+                padded,
+                visual,
+                state,
+                masks,
+                self._aux_generator_on(padded.device),
+                stop_logits=stop_logits,
+                action_means=means,
             )
         return unpad_trajectories(padded, masks)
 

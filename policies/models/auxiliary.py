@@ -19,7 +19,15 @@ And one for the learned stop (:mod:`policies.models.distributions`; needs the mo
   observation (the goal distance of the state), so it is self-supervised like the other two; it
   gives the stop a dense signal instead of the rare +10 of a sampled stop at the goal.
 
-Both run on PPO's update minibatches (padded trajectories ``[T, N]`` with valid-step masks) and
+And one for the paper's stop (velocities inside the +-10% box; no stop head):
+
+- ``"stop_box"`` (:class:`StopBoxSupervision`): where the goal sensor reads less than
+  ``stop_radius``, the Gaussian's mean is regressed to zero velocities (the centre of the stop box),
+  so the deterministic policy (the mean, as the paper evaluates) stops at the goal. Under the
+  training std of ~1 the box's per-step probability is nearly flat in the mean (a 0.5% lottery,
+  ``results/learning/diagnosis.md``), so PPO alone gives the mean almost no pull into it.
+
+All run on PPO's update minibatches (padded trajectories ``[T, N]`` with valid-step masks) and
 never across an episode boundary. The action ``a_t`` is read from the next observation's state,
 whose last two entries are the previous action (the environment's observation layout), so no
 extra storage is needed. :class:`AuxiliaryLosses` holds the chosen heads and returns their
@@ -43,6 +51,7 @@ __all__ = [
     "ActionConditionedCPC",
     "AuxiliaryLosses",
     "InverseDynamics",
+    "StopBoxSupervision",
     "StopSupervision",
     "attach",
     "parse_aux",
@@ -133,6 +142,23 @@ class StopSupervision(nn.Module):
         return torch.stack(parts).mean() if parts else logits.new_zeros(())
 
 
+class StopBoxSupervision(nn.Module):
+    """Mean squared action mean on the steps whose goal distance is under ``radius`` (no parameters)."""
+
+    def __init__(self, radius: float = STOP_RADIUS) -> None:
+        super().__init__()
+        self.radius = float(radius)
+
+    def forward(self, action_means: torch.Tensor, state: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
+        """``action_means`` [T, N, A] (the Gaussian's means, normalized velocities), ``state`` [T, N, D]
+        (goal distance first), ``masks`` [T, N] bool: the mean over the valid near-goal steps of
+        ``sum(mean ** 2)`` (0 with no such step)."""
+        near = masks & (state[..., 0] < self.radius)
+        if not bool(near.any()):
+            return action_means.sum() * 0.0
+        return action_means[near].square().sum(-1).mean()
+
+
 class AuxiliaryLosses(nn.Module):
     """The chosen auxiliary heads and their weighted sum on one padded update batch.
 
@@ -163,21 +189,35 @@ class AuxiliaryLosses(nn.Module):
             self.heads["cpca"] = ActionConditionedCPC(belief_dim, visual_dim, action_dim)
         if "stop" in self.tasks:
             self.heads["stop"] = StopSupervision(stop_radius)
+        if "stop_box" in self.tasks:
+            self.heads["stop_box"] = StopBoxSupervision(stop_radius)
         self.last: dict[str, float] = {}
         """Each task's loss on the latest batch (for logging)."""
 
     def forward(
-        self, belief, visual, state, masks, generator: torch.Generator | None = None, stop_logits=None
+        self,
+        belief,
+        visual,
+        state,
+        masks,
+        generator: torch.Generator | None = None,
+        stop_logits=None,
+        action_means=None,
     ) -> torch.Tensor:
         """``coef`` x the sum of the task losses; ``belief`` [T, N, H], ``visual`` [T, N, F], ``state``
         [T, N, D] (its last ``action_dim`` entries at t+1 are ``a_t``), ``masks`` [T, N] bool;
-        ``stop_logits`` [T, N, 1] the stop head on ``belief`` (needed by ``"stop"``)."""
+        ``stop_logits`` [T, N, 1] the stop head on ``belief`` (needed by ``"stop"``), ``action_means``
+        [T, N, A] the Gaussian's means on ``belief`` (needed by ``"stop_box"``)."""
         actions = state[1:, ..., -self.action_dim :]
         losses = {}
         if "stop" in self.heads:
             if stop_logits is None:
                 raise ValueError("the 'stop' auxiliary task needs the stop head's logits (a model with stop_prob > 0)")
             losses["stop"] = self.heads["stop"](stop_logits, state, masks)
+        if "stop_box" in self.heads:
+            if action_means is None:
+                raise ValueError("the 'stop_box' auxiliary task needs the action means")
+            losses["stop_box"] = self.heads["stop_box"](action_means, state, masks)
         if "inverse_dynamics" in self.heads:
             losses["inverse_dynamics"] = self.heads["inverse_dynamics"](belief, visual, actions, masks[:-1] & masks[1:])
         if "cpca" in self.heads:

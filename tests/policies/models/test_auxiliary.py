@@ -119,3 +119,53 @@ def test_off_by_default_and_trained_through_the_update_when_on():
         model.reset()
         model(obs)
     assert model._aux_loss is None
+
+
+def test_stop_box_pulls_the_mean_to_zero_velocities_only_within_the_radius():
+    distances = torch.tensor([0.1, 0.19, 0.25, 3.0, 0.05])
+    state = torch.zeros(5, 1, 4 + A)
+    state[:, 0, 0] = distances
+    masks = torch.tensor([True, True, True, True, False]).reshape(5, 1)  # the last step is padding
+    means = torch.tensor([[0.3, -0.4], [1.0, 0.0], [0.5, 0.5], [2.0, 1.0], [9.0, 9.0]]).reshape(5, 1, A)
+    means.requires_grad_(True)
+    losses = AuxiliaryLosses(("stop_box",), H, F, A, coef=0.5)
+    total = losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), state, masks, action_means=means)
+    assert losses.last["stop_box"] == pytest.approx((0.09 + 0.16 + 1.0) / 2, rel=1e-6)  # the 2 valid near steps
+    assert total.item() == pytest.approx(0.5 * losses.last["stop_box"], rel=1e-6)
+    total.backward()
+    grad = means.grad.reshape(5, A)
+    torch.testing.assert_close(grad[:2], 0.5 * 2 * means.detach().reshape(5, A)[:2] / 2)  # toward (0, 0)
+    assert grad[2:].abs().sum() == 0  # beyond the radius, and padding
+    far = state.clone()
+    far[:, 0, 0] = 5.0
+    means.grad = None
+    empty = losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), far, masks, action_means=means)
+    assert empty.item() == 0.0
+    empty.backward()
+    assert means.grad.abs().sum() == 0
+    with pytest.raises(ValueError, match="action means"):
+        losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), state, masks)
+
+
+def test_stop_box_works_on_the_paper_head_and_moves_the_deterministic_action_into_the_box():
+    assert ModelConfig(preset="paper", aux="stop_box").aux == "stop_box"  # no stop head needed
+    model, env = _model("stop_box")
+    assert model.stop_head is None and model.aux.heads["stop_box"].radius == 0.2
+    obs = env.get_observations()
+    obs["state"][:, 0] = 0.1  # the goal sensor reads 0.1 m: inside the radius
+    padded = obs.unsqueeze(0).expand(4, 2).clone()
+    masks = torch.ones(4, 2, dtype=torch.bool)
+    hidden = tuple(torch.zeros(1, 2, 16) for _ in range(2))
+    with torch.no_grad():
+        model.actor_head.bias.fill_(0.8)  # the mean starts outside the +-0.1 box
+    optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
+    for _ in range(60):
+        optimizer.zero_grad()
+        model(padded, masks=masks, hidden_state=hidden, stochastic_output=True)
+        model.get_output_log_prob(torch.zeros(4, 2, 2)).sum().mul(0.0).backward()  # only the aux loss is nonzero
+        optimizer.step()
+    model.eval()
+    model.reset()
+    with torch.no_grad():
+        action = model(obs)
+    assert action.abs().max() < 0.1  # the mean, which the deterministic policy takes: a stop
