@@ -49,3 +49,27 @@ def room_boxes(width: float, depth: float, inside=(), x: float = 0.0, wall: floa
         (x, depth, 0.0, x + width, depth + wall, height),
         *inside,
     ]
+
+
+def closed_room(width: float, depth: float, z: float = 0.0, height: float = 2.5, wall: float = 0.1, ceiling=True):
+    """(vertices, faces) parts of a room [0, width] x [0, depth] m as a scan meshes it: an upward-facing
+    floor sheet at ``z``, four wall boxes ``wall`` thick and ``height`` high and, with ``ceiling``, a
+    downward-facing ceiling sheet at ``z + height`` (no slab: scans mesh surfaces, not solids)."""
+    w, d, t, top = width, depth, wall, z + height
+    parts = [
+        quad(0, 0, w, d, z=z),
+        box((-t, -t, z), (0, d + t, top)),
+        box((w, -t, z), (w + t, d + t, top)),
+        box((0, -t, z), (w, 0, top)),
+        box((0, d, z), (w, d + t, top)),
+    ]
+    if ceiling:
+        parts.append(quad(0, 0, w, d, z=top, up=False))
+    return parts
+
+
+def two_storey(width: float, depth: float, slab: float, height: float = 2.43) -> list:
+    """Parts of a two-storey house: a :func:`closed_room` on the ground (floor z = 0, ceiling at
+    ``height``) and the same room above whose floor is ``slab`` m above that ceiling (a thin slab,
+    as in Matterport/Gibson meshes). The default height is off the 5 cm voxel grid on purpose."""
+    return closed_room(width, depth, 0.0, height) + closed_room(width, depth, height + slab, height)

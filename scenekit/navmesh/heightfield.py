@@ -41,6 +41,10 @@ OVERLAP_EPS = 1e-4
 VERTICAL_AREA = 1e-6
 #: Triangle/column pairs handled per vectorized chunk (bounds memory to ~200 MB).
 CHUNK_PAIRS = 1_000_000
+#: A downward-facing surface at most this far (meters) below a walkable surface of its span covers
+#: it (the coplanar bottom of a closed solid resting on the floor); one lower is the underside of the
+#: slab the floor lies on (the ceiling of the room below a thin floor, 2-10 cm in scans).
+UNDERSIDE_TOLERANCE = 0.01
 
 
 @dataclass(frozen=True)
@@ -113,8 +117,11 @@ def rasterize_triangles(
     Fragments of one column that overlap or touch are merged into
     one span; the merged span is walkable when a walkable fragment reaches within
     ``max_climb`` of the span's top (Recast's flag-merge rule) and no downward-facing
-    fragment reaches within one voxel of it: an underside at the top means the span
-    is covered by a solid (the floor under a closed box resting on it).
+    fragment reaches within ``UNDERSIDE_TOLERANCE`` (1 cm) below that walkable surface:
+    an underside at the floor means the span is covered by a solid (the floor under a
+    closed box resting on it). Undersides lower down are the slab under the floor (the
+    ceiling of the room below, a few cm under an upper storey's floor) and do not
+    matter: a floor is judged by its surface and the headroom above it only.
 
     Parameters
     ----------
@@ -294,7 +301,9 @@ def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) ->
     top_z = np.maximum.reduceat(high_z, first)
     top = np.maximum.reduceat(high, first)
     near_top = flag & (high_z >= top_z[span_id] - max_climb - 1e-9)
-    covered = under & (high >= top[span_id] - 1)
+    # covered: an underside at (or just under) the walkable surface; one lower is the bottom of the slab
+    surface_z = np.maximum.reduceat(np.where(near_top, high_z, -np.inf), first)
+    covered = under & (high_z >= surface_z[span_id] - UNDERSIDE_TOLERANCE)
     walkable = (np.bincount(span_id, weights=near_top, minlength=len(first)) > 0) & (
         np.bincount(span_id, weights=covered, minlength=len(first)) == 0
     )

@@ -17,7 +17,7 @@ from scenekit.navmesh.heightfield import (
     link_neighbors,
     rasterize_triangles,
 )
-from tests.meshes import box, quad, scene_of
+from tests.meshes import box, quad, scene_of, two_storey
 
 SETTINGS = NavMeshSettings()
 CS = SETTINGS.cell_size
@@ -188,6 +188,18 @@ def test_two_floors_stacked_are_both_kept_as_separate_islands_and_layers():
     assert both.sum() == 72 * 72
     assert np.allclose(grids.height[0][both], 0.0) and np.allclose(grids.height[1][both], 3.0)
     assert mesh.island_of([2, 2, 0]) != mesh.island_of([2, 2, 3.0])
+
+
+@pytest.mark.parametrize("slab", [0.10, 0.05, 0.02])
+def test_upper_floor_on_a_thin_slab_keeps_its_area(slab):
+    """A floor a few cm above the ceiling below is found from its surface and headroom, whatever lies below."""
+    mesh = build_navmesh(scene_of(*two_storey(6.0, 4.0, slab, height=2.43), name="house"))
+    eroded = (6.0 - 2 * 0.2) * (4.0 - 2 * 0.2)  # ceil(0.18 / 0.05) = 4 cells go at each wall
+    by_level = sorted((round(isl.z_mean, 3), isl.area_m2) for isl in mesh.islands)
+    assert [z for z, _ in by_level] == [0.0, round(2.43 + slab, 3)]
+    for _, area in by_level:
+        assert area == pytest.approx(eroded, rel=0.03)
+    assert mesh.is_navigable([3.0, 2.0, 2.43 + slab]) and mesh.is_navigable([3.0, 2.0, 0.0])
 
 
 def test_stairs_join_two_levels_into_one_island_with_the_floor_under_the_landing():
