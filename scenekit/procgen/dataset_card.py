@@ -43,6 +43,17 @@ from scenekit.scene import Scene
 from scenekit.seeding import dataset_split_rng, procgen_scene_seed
 
 SPLIT_NAMES = ("train", "val", "val1", "val2", "test")
+#: Split pairs that must not share a scene: a scene trained on cannot validate, nor choose the checkpoint
+#: reported on test. train and test may overlap (procgen-cad's challenge setting trains on its test scenes).
+DISJOINT_SPLITS = (
+    ("train", "val"),
+    ("train", "val1"),
+    ("train", "val2"),
+    ("val1", "val2"),
+    ("val", "test"),
+    ("val1", "test"),
+    ("val2", "test"),
+)
 REQUIRED_KEYS = ("name", "style", "seed", "count", "splits")
 OPTIONAL_KEYS = ("description", "recipe")
 RECIPE_KEYS = ("target_triangles", "settings")
@@ -195,8 +206,9 @@ def load_card(path: str | Path) -> DatasetCard:
     ------
     DatasetCardError
         Missing file, bad YAML, unknown or missing keys, bad style/seed/count/recipe,
-        unknown split names, scene ids not in the dataset, repeated ids, or val1/val2
-        overlapping each other or lying outside val. The message names the file.
+        unknown split names, scene ids not in the dataset, repeated ids, overlapping splits
+        (:data:`DISJOINT_SPLITS`: train, val/val1/val2 and test; test may repeat train), or
+        val1/val2 lying outside val. The message names the file and the shared scenes.
     """
     path = Path(path)
     if not path.exists() and path.suffix == "" and (CARDS_DIR / f"{path}.yaml").is_file():
@@ -289,10 +301,14 @@ def _splits(raw, count: int, fail) -> dict[str, tuple[str, ...]]:
         if repeated:
             fail(f"split {name}: scene id(s) {', '.join(repeated)} listed twice")
         splits[name] = tuple(ids)
-    if "val1" in splits and "val2" in splits:
-        both = sorted(set(splits["val1"]) & set(splits["val2"]))
-        if both:
-            fail(f"splits val1 and val2 share {', '.join(both)}")
+    for first, second in DISJOINT_SPLITS:
+        if first in splits and second in splits:
+            both = sorted(set(splits[first]) & set(splits[second]))
+            if both:
+                fail(
+                    f"splits {first} and {second} share {', '.join(both)} "
+                    "(train, val/val1/val2 and test must not overlap; only test may repeat train)"
+                )
     for name in ("val1", "val2"):
         if name in splits and "val" in splits and not set(splits[name]) <= set(splits["val"]):
             extra = sorted(set(splits[name]) - set(splits["val"]))

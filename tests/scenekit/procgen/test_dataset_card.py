@@ -98,6 +98,18 @@ def test_a_card_reads_back_its_fields(tmp_path):
             "val1 and val2 share apt_001",
         ),
         ({"splits": {"val": ["apt_001"], "val1": ["apt_002"]}}, "val1 holds apt_002, which are not"),
+        (
+            {"splits": {"train": ["apt_000", "apt_001", "apt_002"], "val": ["apt_002", "apt_001"]}},
+            r"splits train and val share apt_001, apt_002 \(.*only test may repeat train\)",
+        ),
+        (
+            {"splits": {"train": ["apt_000", "apt_001"], "val1": ["apt_001"]}},
+            "splits train and val1 share apt_001",
+        ),
+        (
+            {"splits": {"train": ["apt_000"], "val2": ["apt_001"], "test": ["apt_001", "apt_002"]}},
+            "splits val2 and test share apt_001",
+        ),
     ],
 )
 def test_bad_cards_raise_an_error_naming_the_file_and_the_problem(tmp_path, change, message):
@@ -112,6 +124,14 @@ def test_bad_cards_raise_an_error_naming_the_file_and_the_problem(tmp_path, chan
     with pytest.raises(DatasetCardError, match=message) as info:
         load_card(path)
     assert str(path) in str(info.value)
+
+
+def test_test_may_repeat_train_but_no_other_splits_overlap(tmp_path):
+    # procgen-cad's challenge setting: the 8 test scenes are also the training scenes
+    card = card_from_dict(
+        {"name": "c", "style": "cad", "seed": 1, "count": 2, "splits": {"train": ["apt_000"], "test": ["apt_000"]}}
+    )
+    assert card.scene_ids("train") == card.scene_ids("test") == ("apt_000",)
 
 
 def test_unreadable_cards_raise_card_errors(tmp_path):
