@@ -24,6 +24,7 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -219,51 +220,119 @@ def save_episodes(episodes: list[PointNavEpisode], path: str | Path) -> Path:
 def load_episodes(path: str | Path) -> list[PointNavEpisode]:
     """Read a Habitat PointNav dataset (``.json.gz`` or ``.json``) into world-frame episodes.
 
+    Every episode is checked on its own (:func:`check_episode`: finite positions, start !=
+    goal, a goal radius > 0 that does not reach the start, a stored geodesic distance >= the
+    straight line); a goal ``radius`` of null means Habitat's default, 0.2 m. Checks that need
+    the scene's navmesh are :func:`validate_episodes`'.
+
     Raises
     ------
     EpisodeError
-        Missing file, not JSON, or an episode lacking a required field; the message
-        names the file and the episode.
+        Missing, empty, truncated or non-JSON file, a file with no episodes, or an episode
+        lacking a required field or holding a bad value; the message names the file, the
+        episode (index and id) and the problem.
     """
     path = Path(path)
     if not path.is_file():
         raise EpisodeError(f"{path}: no such episodes file")
     try:
+        if path.stat().st_size == 0:
+            raise EpisodeError(f"{path}: the file is empty (expected a Habitat episodes file)")
         if path.name.endswith(".gz"):
             with gzip.open(path, "rt") as f:
-                data = json.load(f)
+                text = f.read()
         else:
-            data = json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError, UnicodeDecodeError) as exc:
+            text = path.read_text()
+        if not text.strip():
+            raise EpisodeError(f"{path}: the file is empty (expected a Habitat episodes file)")
+        data = json.loads(text)
+    except EOFError:
+        raise EpisodeError(f"{path}: not a Habitat episodes file (truncated or damaged gzip: it ends early)") from None
+    except (OSError, zlib.error, json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise EpisodeError(f"{path}: not a Habitat episodes file ({exc})") from None
     if not isinstance(data, dict) or not isinstance(data.get("episodes"), list):
         raise EpisodeError(f"{path}: expected a JSON object with an 'episodes' list")
+    if not data["episodes"]:
+        raise EpisodeError(f"{path}: the file holds no episodes")
     episodes = []
     for i, raw in enumerate(data["episodes"]):
         where = f"{path}: episode #{i} (id {raw.get('episode_id', '?') if isinstance(raw, dict) else '?'})"
-        try:
-            goals = raw["goals"]
-            if not goals:
-                raise EpisodeError(f"{where}: has no goals")
-            info = dict(raw.get("info") or {})
-            geodesic = float(info.pop("geodesic_distance", float("nan")))
-            episodes.append(
-                PointNavEpisode(
-                    episode_id=str(raw["episode_id"]),
-                    scene_id=str(raw["scene_id"]),
-                    start_position=habitat_to_world(raw["start_position"]),
-                    start_yaw=habitat_rotation_to_yaw(raw["start_rotation"]),
-                    goal_position=habitat_to_world(goals[0]["position"]),
-                    goal_radius=float(goals[0].get("radius") or 0.2),
-                    geodesic_distance=geodesic,
-                    info=info,
-                )
-            )
-        except EpisodeError:
-            raise
-        except (KeyError, TypeError, ValueError, IndexError) as exc:
-            raise EpisodeError(f"{where}: missing or malformed field ({type(exc).__name__}: {exc})") from None
+        episode = _episode_from_dict(raw, where)
+        problem = check_episode(episode)
+        if problem:
+            raise EpisodeError(f"{where}: {problem}")
+        episodes.append(episode)
     return episodes
+
+
+def _episode_from_dict(raw, where: str) -> PointNavEpisode:
+    """One Habitat episode dict -> PointNavEpisode; a missing or malformed field raises, naming ``where``."""
+    try:
+        goals = raw["goals"]
+        if not goals:
+            raise EpisodeError(f"{where}: has no goals")
+        info = dict(raw.get("info") or {})
+        geodesic = float(info.pop("geodesic_distance", float("nan")))
+        radius = goals[0].get("radius")
+        rotation = raw["start_rotation"]
+        try:
+            yaw = habitat_rotation_to_yaw(rotation)
+        except EpisodeError:
+            raise EpisodeError(f"{where}: start_rotation {list(rotation)} is not a unit quaternion") from None
+        return PointNavEpisode(
+            episode_id=str(raw["episode_id"]),
+            scene_id=str(raw["scene_id"]),
+            start_position=habitat_to_world(raw["start_position"]),
+            start_yaw=yaw,
+            goal_position=habitat_to_world(goals[0]["position"]),
+            goal_radius=0.2 if radius is None else float(radius),
+            geodesic_distance=geodesic,
+            info=info,
+        )
+    except EpisodeError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise EpisodeError(f"{where}: missing or malformed field ({type(exc).__name__}: {exc})") from None
+
+
+def check_episode(episode: PointNavEpisode) -> str | None:
+    """What is wrong with an episode on its own (no navmesh needed), or None.
+
+    Positions must be finite and differ, the goal radius must be > 0 m and smaller than the
+    start-goal straight-line distance (else the episode is won before it starts), and a stored
+    geodesic distance (NaN: not stored) must be >= 0 and not shorter than the straight line
+    (within :data:`GEODESIC_TOLERANCE`).
+    """
+    start, goal = episode.start_position, episode.goal_position
+    for name, p in (("start_position", start), ("goal position", goal)):
+        if not np.isfinite(p).all():
+            return f"{name} {p.tolist()} is not finite"
+    euclid = float(np.linalg.norm(goal - start))
+    if euclid == 0.0:
+        return f"start == goal ({start.tolist()}): nothing to navigate"
+    radius = episode.goal_radius
+    if not (math.isfinite(radius) and radius > 0):
+        return f"goal radius {radius} m must be > 0"
+    if radius >= euclid:
+        return f"goal radius {radius} m reaches the start ({euclid:.2f} m away): the episode is won at the start"
+    geodesic = episode.geodesic_distance
+    if not math.isnan(geodesic):
+        if not (math.isfinite(geodesic) and geodesic >= 0):
+            return f"info.geodesic_distance {geodesic} m must be a number >= 0"
+        if geodesic < euclid - _tolerance(euclid):
+            return f"info.geodesic_distance {geodesic} m is shorter than the straight line {euclid:.2f} m"
+    return None
+
+
+#: (relative, absolute meters): a stored geodesic distance may differ this much from the navmesh's
+#: (``|stored - navmesh| <= relative * navmesh + absolute``) before it counts as a contradiction
+#: (another tool's navmesh or cell size measures a few percent differently).
+GEODESIC_TOLERANCE = (0.05, 0.2)
+
+
+def _tolerance(distance: float) -> float:
+    relative, absolute = GEODESIC_TOLERANCE
+    return relative * distance + absolute
 
 
 # ---------------------------------------------------------------- generation

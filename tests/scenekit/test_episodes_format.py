@@ -126,3 +126,65 @@ def test_bad_files_name_file_and_episode(tmp_path):
     )
     with pytest.raises(EpisodeError, match=r"nogoal.json: episode #0 \(id 3\).*goals"):
         load_episodes(nogoal)
+
+
+def _raw_episode(**change):
+    raw = {
+        "episode_id": "4",
+        "scene_id": "a.glb",
+        "start_position": [0.0, 0.0, 0.0],
+        "start_rotation": [0, 0, 0, 1],
+        "goals": [{"position": [3.0, 0.0, -4.0], "radius": 0.2}],
+        "info": {"geodesic_distance": 5.5},
+    }
+    raw.update(change)
+    return raw
+
+
+def test_a_truncated_gzip_file_names_the_file(tmp_path):
+    path = save_episodes([_episode(i) for i in range(200)], tmp_path / "eps.json.gz")
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    with pytest.raises(EpisodeError, match=r"eps.json.gz: not a Habitat episodes file \(truncated or damaged gzip"):
+        load_episodes(path)
+    path.write_bytes(b"\x1f\x8b not gzip at all")
+    with pytest.raises(EpisodeError, match="eps.json.gz: not a Habitat episodes file"):
+        load_episodes(path)
+
+
+@pytest.mark.parametrize("name", ["empty.json", "empty.json.gz"])
+def test_an_empty_file_names_the_file(tmp_path, name):
+    path = tmp_path / name
+    path.write_bytes(b"")
+    with pytest.raises(EpisodeError, match=f"{name}: the file is empty"):
+        load_episodes(path)
+
+
+def test_a_file_without_episodes_names_the_file(tmp_path):
+    path = save_episodes([], tmp_path / "none.json.gz")
+    with pytest.raises(EpisodeError, match="none.json.gz: the file holds no episodes"):
+        load_episodes(path)
+
+
+@pytest.mark.parametrize(
+    "change, problem",
+    [
+        ({"start_rotation": [0, 0, 0, 0]}, r"start_rotation \[0, 0, 0, 0\] is not a unit quaternion"),
+        ({"start_position": [0.0, float("nan"), 0.0]}, r"start_position .* is not finite"),
+        ({"goals": [{"position": [1.0, 0.0, float("inf")]}]}, r"goal position .* is not finite"),
+        ({"goals": [{"position": [0.0, 0.0, 0.0], "radius": 0.2}]}, r"start == goal"),
+        ({"goals": [{"position": [3.0, 0.0, -4.0], "radius": -0.2}]}, r"goal radius -0.2 m must be > 0"),
+        ({"goals": [{"position": [3.0, 0.0, -4.0], "radius": 0}]}, r"goal radius 0.0 m must be > 0"),
+        (
+            {"goals": [{"position": [3.0, 0.0, -4.0], "radius": 6.0}]},
+            r"goal radius 6.0 m reaches the start \(5.00 m away\)",
+        ),
+        ({"info": {"geodesic_distance": -1.0}}, r"info.geodesic_distance -1.0 m must be a number >= 0"),
+        ({"info": {"geodesic_distance": 2.0}}, r"info.geodesic_distance 2.0 m is shorter than the straight line 5.00"),
+        ({"start_position": [0.0, 0.0]}, r"missing or malformed field"),
+    ],
+)
+def test_a_bad_episode_value_names_the_file_the_episode_and_the_problem(tmp_path, change, problem):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"episodes": [_raw_episode(episode_id="1"), _raw_episode(**change)]}))
+    with pytest.raises(EpisodeError, match=rf"bad.json: episode #1 \(id 4\): {problem}"):
+        load_episodes(path)
