@@ -217,8 +217,15 @@ def save_episodes(episodes: list[PointNavEpisode], path: str | Path) -> Path:
     return path
 
 
-def load_episodes(path: str | Path) -> list[PointNavEpisode]:
+def load_episodes(path: str | Path, navmesh=None) -> list[PointNavEpisode]:
     """Read a Habitat PointNav dataset (``.json.gz`` or ``.json``) into world-frame episodes.
+
+    Parameters
+    ----------
+    path : str or Path
+    navmesh : scenekit.navmesh.NavMesh or None
+        When given, the file's episodes of its scene (``scene_name(scene_id) ==
+        navmesh.scene_name``) are validated against it (:func:`validate_episodes`).
 
     Every episode is checked on its own (:func:`check_episode`: finite positions, start !=
     goal, a goal radius > 0 that does not reach the start, a stored geodesic distance >= the
@@ -262,6 +269,11 @@ def load_episodes(path: str | Path) -> list[PointNavEpisode]:
         if problem:
             raise EpisodeError(f"{where}: {problem}")
         episodes.append(episode)
+    if navmesh is not None:
+        from scenekit.navmesh.cache import scene_name
+
+        mine = [e for e in episodes if scene_name(e.scene_id) == navmesh.scene_name]
+        validate_episodes(mine, navmesh, label=f"{path}: ")
     return episodes
 
 
@@ -421,6 +433,8 @@ def _compatible(navmesh, start, goal, rng, settings: EpisodeSettings) -> float |
     if not settings.min_geodesic <= geodesic <= settings.max_geodesic:
         return None
     euclid = float(np.linalg.norm(np.asarray(start) - np.asarray(goal)))
+    if euclid <= settings.goal_radius:  # won at the start (check_episode refuses it); draws nothing
+        return None
     ratio = geodesic / max(euclid, 1e-9)
     if ratio < settings.ratio_threshold and rng.random() > _ratio_sample_rate(ratio):
         return None
@@ -430,10 +444,23 @@ def _compatible(navmesh, start, goal, rng, settings: EpisodeSettings) -> float |
 def validate_episode(episode: PointNavEpisode, navmesh, label: str = "") -> None:
     """Check that an episode can be run on ``navmesh``; raise EpisodeError saying why not.
 
-    Start and goal must be navigable and on the same island (a goal on another
-    island can never be reached).
+    In order: the episode on its own (:func:`check_episode`); its scene must be the navmesh's
+    (scene id ``sub/apt.glb`` names scene ``apt``; another scene is a scene id mismatch, not an
+    unnavigable start); start and goal must be navigable and on the same island (a goal on
+    another island can never be reached); a stored geodesic distance must match the navmesh's
+    within :data:`GEODESIC_TOLERANCE` (SPL uses it as the shortest path length).
     """
+    from scenekit.navmesh.cache import scene_name
+
     where = f"{label}episode {episode.episode_id} (scene {episode.scene_id})"
+    problem = check_episode(episode)
+    if problem:
+        raise EpisodeError(f"{where}: {problem}")
+    if scene_name(episode.scene_id) != navmesh.scene_name:
+        raise EpisodeError(
+            f"{where}: belongs to scene {scene_name(episode.scene_id)!r}, not {navmesh.scene_name!r} "
+            "(scene id mismatch: use that scene's navmesh)"
+        )
     start_island = navmesh.island_of(episode.start_position)
     goal_island = navmesh.island_of(episode.goal_position)
     if start_island < 0:
@@ -444,4 +471,36 @@ def validate_episode(episode: PointNavEpisode, navmesh, label: str = "") -> None
         raise EpisodeError(
             f"{where}: goal is on island {goal_island} but the start is on island {start_island}; "
             "it can never be reached"
+        )
+    stored = episode.geodesic_distance
+    if not math.isnan(stored):
+        actual = navmesh.geodesic_distance(episode.start_position, episode.goal_position)
+        if abs(stored - actual) > _tolerance(actual):
+            raise EpisodeError(
+                f"{where}: stored geodesic_distance {stored:g} m contradicts the navmesh's {actual:.2f} m "
+                "(SPL would use it as the shortest path)"
+            )
+
+
+def validate_episodes(episodes: list[PointNavEpisode], navmesh, label: str = "", shown: int = 5) -> None:
+    """:func:`validate_episode` for every episode; one EpisodeError (one line) names the bad ones.
+
+    Parameters
+    ----------
+    label : str
+        Prefix of the message, e.g. ``"eps.json.gz: "``.
+    shown : int
+        The message quotes the problems of the first ``shown`` bad episodes and counts the rest.
+    """
+    problems = []
+    for episode in episodes:
+        try:
+            validate_episode(episode, navmesh)
+        except EpisodeError as exc:
+            problems.append(str(exc))
+    if problems:
+        more = f"; ... and {len(problems) - shown} more" if len(problems) > shown else ""
+        raise EpisodeError(
+            f"{label}{len(problems)} of {len(episodes)} episodes cannot be used on the navmesh of "
+            f"{navmesh.scene_name!r}: {'; '.join(problems[:shown])}{more}"
         )

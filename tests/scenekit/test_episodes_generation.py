@@ -10,7 +10,10 @@ from scenekit.episodes import (
     EpisodeSettings,
     PointNavEpisode,
     generate_episodes,
+    load_episodes,
+    save_episodes,
     validate_episode,
+    validate_episodes,
 )
 from scenekit.navmesh import build_navmesh
 from scenekit.seeding import episode_generation_rng, scene_sequence
@@ -91,6 +94,63 @@ def test_goal_on_another_island_is_rejected(two_rooms):
     off = PointNavEpisode("10", "rooms.glb", start, 0.0, np.array([50.0, 50.0, 0.0]))
     with pytest.raises(EpisodeError, match="goal .* is not navigable"):
         validate_episode(off, two_rooms)
+
+
+def _across_the_door(two_rooms, episode_id="5", scene_id="rooms.glb", **change):
+    """An episode from the left room to the right one: its geodesic (via the door) is longer than the
+    straight line, so a stored distance can be wrong in ways the straight line cannot reveal."""
+    start, goal = two_rooms.snap([5.0, 0.5, 0.0]), two_rooms.snap([7.2, 0.5, 0.0])
+    values = {"goal_radius": 0.2, "geodesic_distance": two_rooms.geodesic_distance(start, goal)} | change
+    return PointNavEpisode(episode_id, scene_id, start, 0.0, goal, **values)
+
+
+def test_a_stored_geodesic_that_contradicts_the_navmesh_is_rejected(two_rooms):
+    good = _across_the_door(two_rooms)
+    assert good.geodesic_distance > np.linalg.norm(good.goal_position - good.start_position) + 2.0
+    validate_episode(good, two_rooms)
+    short = _across_the_door(two_rooms, geodesic_distance=2.2)  # the straight line, not the way round
+    with pytest.raises(
+        EpisodeError, match=r"episode 5 \(scene rooms.glb\): stored geodesic_distance 2.2 m contradicts the navmesh"
+    ):
+        validate_episode(short, two_rooms)
+
+
+def test_an_episode_of_another_scene_says_so(two_rooms):
+    stray = PointNavEpisode("8", "sub/other.ply", np.array([50.0, 50.0, 0.0]), 0.0, np.array([52.0, 50.0, 0.0]))
+    with pytest.raises(EpisodeError, match=r"episode 8 .*belongs to scene 'other', not 'rooms' \(scene id mismatch"):
+        validate_episode(stray, two_rooms)
+
+
+def test_an_episode_won_at_the_start_is_rejected_with_a_navmesh_too(two_rooms):
+    wide = _across_the_door(two_rooms, goal_radius=3.0)
+    with pytest.raises(EpisodeError, match=r"episode 5 .*goal radius 3.0 m reaches the start"):
+        validate_episode(wide, two_rooms)
+
+
+def test_validate_episodes_names_every_bad_episode(two_rooms):
+    episodes = [
+        _across_the_door(two_rooms, "0"),
+        _across_the_door(two_rooms, "1", geodesic_distance=2 * _across_the_door(two_rooms).geodesic_distance),
+        _across_the_door(two_rooms, "2"),
+        PointNavEpisode("3", "rooms.glb", two_rooms.snap([2.0, 2.0, 0.0]), 0.0, np.array([50.0, 50.0, 0.0])),
+    ]
+    validate_episodes(episodes[::2], two_rooms, label="eps.json.gz: ")
+    with pytest.raises(EpisodeError) as info:
+        validate_episodes(episodes, two_rooms, label="eps.json.gz: ")
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("eps.json.gz: 2 of 4 episodes cannot be used on the navmesh of 'rooms'")
+    assert "episode 1 " in message and "contradicts" in message
+    assert "episode 3 " in message and "is not navigable" in message
+    assert "episode 0 " not in message and "episode 2 " not in message
+
+
+def test_load_episodes_with_a_navmesh_validates_that_scene(two_rooms, tmp_path):
+    wrong = _across_the_door(two_rooms, "1", geodesic_distance=40.0)
+    path = save_episodes([_across_the_door(two_rooms, "0"), wrong], tmp_path / "eps.json.gz")
+    assert len(load_episodes(path)) == 2  # no navmesh at hand: the file alone is consistent
+    with pytest.raises(EpisodeError, match=r"eps.json.gz: 1 of 2 episodes .*episode 1 .*contradicts"):
+        load_episodes(path, navmesh=two_rooms)
 
 
 def test_bad_settings():
