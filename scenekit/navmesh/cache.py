@@ -3,10 +3,18 @@
 A scene's navmesh is stored as ``NAME.navmesh.npz`` + ``NAME.navmesh.json`` next to
 the mesh, or under an output folder that mirrors the input folder's layout (so two
 ``apt.glb`` in different subfolders do not collide).
+
+Writes are atomic (:func:`save_navmesh`): both files are written under temporary names,
+the old sidecar is removed, then the ``.npz`` and last the ``.json`` are renamed into
+place. The sidecar records the SHA-256 of its ``.npz`` (``npz_sha256``), so a pair left
+by a killed process (a new ``.npz`` beside an old ``.json``) is never reused
+(:func:`cached_navmesh`).
 """
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
@@ -15,9 +23,20 @@ from pathlib import Path
 from tqdm import tqdm
 
 from scenekit.navmesh.mesh import NavMesh, NavMeshError, NavMeshSettings, build_navmesh
-from scenekit.scene import SUPPORTED_SUFFIXES, Scene, SceneError, load_scene
+from scenekit.scene import SUPPORTED_SUFFIXES, Scene, SceneError, file_hash, load_scene
 
-__all__ = ["BuildResult", "build_navmeshes", "build_one", "ensure_navmesh", "find_meshes", "navmesh_base", "scene_name"]
+__all__ = [
+    "BuildResult",
+    "build_navmeshes",
+    "build_one",
+    "cached_navmesh",
+    "ensure_navmesh",
+    "find_meshes",
+    "navmesh_base",
+    "navmesh_files",
+    "save_navmesh",
+    "scene_name",
+]
 
 
 def scene_name(path: str | Path) -> str:
@@ -55,12 +74,87 @@ def navmesh_base(scene_path: str | Path, out_dir: str | Path | None = None, root
     return Path(out_dir) / relative / scene_name(scene_path)
 
 
+def navmesh_files(base: str | Path) -> tuple[Path, Path]:
+    """(``BASE.navmesh.npz``, ``BASE.navmesh.json``) for a base from :func:`navmesh_base`."""
+    base = Path(base)
+    return base.with_name(base.name + ".navmesh.npz"), base.with_name(base.name + ".navmesh.json")
+
+
+def save_navmesh(navmesh: NavMesh, base: str | Path) -> tuple[Path, Path]:
+    """Write ``navmesh`` as ``BASE.navmesh.npz`` + ``.json`` atomically; returns the two paths.
+
+    Both files are written as ``.BASE.PID.tmp.navmesh.*`` first and the sidecar gets the
+    SHA-256 of its npz (``npz_sha256``); then the old sidecar is removed, the npz and last the
+    sidecar are renamed into place. A process killed at any point leaves either the old
+    pair, or an npz without sidecar, or the new pair: never a pair :func:`cached_navmesh`
+    takes as valid. Temporary files of dead processes are removed.
+    """
+    base = Path(base)
+    npz, meta = navmesh_files(base)
+    base.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(base)
+    tmp_npz, tmp_meta = navmesh_files(_temporary_base(base, os.getpid()))
+    try:
+        navmesh.save(tmp_npz)
+        info = json.loads(tmp_meta.read_text())
+        info["npz_sha256"] = file_hash(tmp_npz)
+        tmp_meta.write_text(json.dumps(info, indent=2))
+        meta.unlink(missing_ok=True)  # no moment pairs the new npz with the old sidecar
+        os.replace(tmp_npz, npz)
+        os.replace(tmp_meta, meta)  # the sidecar last: it vouches for the npz
+    finally:
+        tmp_npz.unlink(missing_ok=True)
+        tmp_meta.unlink(missing_ok=True)
+    return npz, meta
+
+
+def _temporary_base(base: Path, pid: int) -> Path:
+    return base.with_name(f".{base.name}.{pid}.tmp")
+
+
+def _remove_stale_temporaries(base: Path) -> None:
+    """Remove ``.BASE.PID.tmp.navmesh.*`` left by processes that no longer run."""
+    for path in base.parent.glob(f".{base.name}.*.tmp.navmesh.*"):
+        pid = path.name[len(base.name) + 2 :].split(".")[0]
+        if pid.isdigit() and not _running(int(pid)):
+            path.unlink(missing_ok=True)
+
+
+def _running(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+def cached_navmesh(base: str | Path, scene: Scene, settings: NavMeshSettings) -> NavMesh | None:
+    """The navmesh saved at ``base`` when it is a valid build of ``scene`` with ``settings``, else None.
+
+    Valid: both files present and readable, the sidecar's ``npz_sha256`` is the npz's hash
+    (a pair written by :func:`save_navmesh`, not left half-replaced by a killed process),
+    its source hash is the scene's and its settings (agent radius, height, ...) are ``settings``.
+    """
+    npz, meta = navmesh_files(base)
+    try:
+        recorded = json.loads(meta.read_text()).get("npz_sha256")
+        if not isinstance(recorded, str) or recorded != file_hash(npz):
+            return None
+        navmesh = NavMesh.load(npz, scene=scene)
+    except (OSError, ValueError, AttributeError):  # missing, unreadable, corrupt (NavMeshError) or stale
+        return None
+    return navmesh if navmesh.settings == settings else None
+
+
 def ensure_navmesh(
     scene_path: str | Path,
     settings: NavMeshSettings = NavMeshSettings(),
     cache_dir: str | Path | None = None,
     up: str = "auto",
     scale: float | None = None,
+    root: str | Path | None = None,
 ) -> tuple[Scene, NavMesh]:
     """Load a scene and its navmesh, reusing a cached build when it is fresh.
 
@@ -68,21 +162,21 @@ def ensure_navmesh(
     ----------
     cache_dir : str or Path or None
         Folder of cached navmeshes (``cache_dir/NAME.navmesh.*``): a cached navmesh is
-        reused only when its source hash and settings match, else rebuilt and saved
-        there. None builds in memory and writes nothing (source folders stay untouched).
+        reused only when :func:`cached_navmesh` accepts it (its npz hash, source hash and
+        settings match), else rebuilt and saved there (:func:`save_navmesh`). None builds
+        in memory and writes nothing (source folders stay untouched).
+    root : str or Path or None
+        The folder the scene was found under: the cache then mirrors its layout
+        (``cache_dir/a/apt.navmesh.*`` for ``root/a/apt.glb``), as ``build-navmesh --out`` does.
     """
     scene = load_scene(scene_path, up=up, scale=scale)
     if cache_dir is None:
         return scene, build_navmesh(scene, settings)
-    base = navmesh_base(scene_path, cache_dir)
-    try:
-        navmesh = NavMesh.load(base, scene=scene)
-        if navmesh.settings == settings:
-            return scene, navmesh
-    except NavMeshError:
-        pass  # missing, corrupt or stale: rebuild
-    navmesh = build_navmesh(scene, settings)
-    navmesh.save(base)
+    base = navmesh_base(scene_path, cache_dir, root)
+    navmesh = cached_navmesh(base, scene, settings)
+    if navmesh is None:
+        navmesh = build_navmesh(scene, settings)
+        save_navmesh(navmesh, base)
     return scene, navmesh
 
 
@@ -117,8 +211,7 @@ def build_one(
         scene = load_scene(path, up=up, scale=scale)
         navmesh = build_navmesh(scene, settings)
         base = navmesh_base(path, out_dir, root)
-        base.parent.mkdir(parents=True, exist_ok=True)
-        navmesh.save(base)
+        save_navmesh(navmesh, base)
     except (SceneError, NavMeshError, OSError) as exc:
         return BuildResult(path=path, seconds=time.perf_counter() - start, error=str(exc))
     return BuildResult(
