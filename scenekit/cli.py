@@ -128,28 +128,58 @@ def cmd_generate(args) -> int:
 
 
 def cmd_episodes(args) -> int:
+    """Episodes for every usable scene; an unusable one is reported at the end (exit 1), not fatal."""
     from tqdm import tqdm
 
-    from scenekit.episodes import EpisodeSettings, generate_episodes, save_episodes
-    from scenekit.navmesh.cache import ensure_navmesh, find_meshes
+    from scenekit.episodes import EpisodeError, EpisodeSettings, generate_episodes, save_episodes
+    from scenekit.navmesh.cache import scan_meshes, shared_names
+    from scenekit.scene import SceneError
     from scenekit.seeding import episode_generation_rng
 
+    if args.per_scene < 1:
+        raise ValueError(f"--per-scene must be an int >= 1, got {args.per_scene}")
     root = Path(args.scenes)
-    paths = find_meshes(root)
-    if not paths:
+    found, unreadable = scan_meshes(root)
+    if not found and not unreadable:
         raise NavMeshError(f"{root}: no mesh files found")
     settings = EpisodeSettings(min_geodesic=args.min_geodesic, max_geodesic=args.max_geodesic)
-    episodes = []
+    navmesh_settings = _settings(args)
+    refused = shared_names(found)
+    failures = [f"{path}: {why}" for path, why in unreadable] + list(refused.values())
+    paths = [p for p in found if p not in refused]
+    episodes, used = [], 0
     for path in tqdm(paths, desc="episodes", unit="scene", disable=args.quiet):
-        _, navmesh = ensure_navmesh(
-            path, settings=_settings(args), cache_dir=args.navmesh_dir, up=args.up, scale=args.scale
-        )
         scene_id = str(path.relative_to(root)) if root.is_dir() else path.name
-        rng = episode_generation_rng(args.seed, scene_id)
-        episodes += generate_episodes(navmesh, scene_id, args.per_scene, rng, settings, first_id=len(episodes))
-    save_episodes(episodes, args.out)
-    print(f"wrote {len(episodes)} episodes from {len(paths)} scenes to {args.out}")
-    return 0
+        try:
+            navmesh = _episodes_navmesh(path, root, navmesh_settings, args)
+            rng = episode_generation_rng(args.seed, scene_id)
+            episodes += generate_episodes(navmesh, scene_id, args.per_scene, rng, settings, first_id=len(episodes))
+            used += 1
+        except (SceneError, NavMeshError, EpisodeError, OSError) as exc:
+            failures.append(str(exc) if str(path) in str(exc) else f"{path}: {exc}")
+    for failure in sorted(failures):
+        print(f"scenekit: failed: {failure}", file=sys.stderr)
+    scenes = used + len(failures)
+    if episodes:
+        save_episodes(episodes, args.out)
+        left_out = f" ({len(failures)} failed, not in the file)" if failures else ""
+        print(f"wrote {len(episodes)} episodes from {used} of {scenes} scenes to {args.out}{left_out}")
+    else:
+        print(f"no episodes: all {scenes} scenes failed; {args.out} not written")
+    return 1 if failures else 0
+
+
+def _episodes_navmesh(path: Path, root: Path, settings: NavMeshSettings, args):
+    """The scene's navmesh for ``episodes``: from ``--navmesh-dir`` (reused or built and saved there), else
+    the one ``build-navmesh`` wrote next to the mesh when it is fresh, else built in memory (nothing written)."""
+    from scenekit.navmesh.cache import cached_navmesh, ensure_navmesh, navmesh_base
+    from scenekit.navmesh.mesh import build_navmesh
+    from scenekit.scene import load_scene
+
+    if args.navmesh_dir is not None:
+        return ensure_navmesh(path, settings, args.navmesh_dir, args.up, args.scale, root=root)[1]
+    scene = load_scene(path, up=args.up, scale=args.scale)
+    return cached_navmesh(navmesh_base(path), scene, settings) or build_navmesh(scene, settings)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -195,7 +225,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--per-scene", type=int, required=True)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="episodes .json.gz")
-    p.add_argument("--navmesh-dir", default=None, help="navmesh cache folder (default: build in memory, write nothing)")
+    p.add_argument(
+        "--navmesh-dir",
+        default=None,
+        help="navmesh folder, e.g. build-navmesh's --out: fresh navmeshes reused, others built and saved there "
+        "(default: reuse those build-navmesh wrote next to the meshes, else build in memory and write nothing)",
+    )
     p.add_argument("--min-geodesic", type=float, default=1.0)
     p.add_argument("--max-geodesic", type=float, default=30.0)
     p.add_argument("--quiet", action="store_true")

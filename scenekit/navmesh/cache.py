@@ -35,7 +35,9 @@ __all__ = [
     "navmesh_base",
     "navmesh_files",
     "save_navmesh",
+    "scan_meshes",
     "scene_name",
+    "shared_names",
 ]
 
 
@@ -47,6 +49,22 @@ def scene_name(path: str | Path) -> str:
 def find_meshes(root: str | Path) -> list[Path]:
     """Every supported mesh file under ``root`` (recursive, sorted); ``root`` may be one file.
 
+    Entries that cannot be read are left out; :func:`scan_meshes` also says which.
+
+    Raises
+    ------
+    SceneError
+        When ``root`` does not exist.
+    """
+    return scan_meshes(root)[0]
+
+
+def scan_meshes(root: str | Path) -> tuple[list[Path], list[tuple[Path, str]]]:
+    """The readable mesh files under ``root`` (sorted) and the unreadable entries with the reason.
+
+    Unreadable: a mesh name (``.glb``, ``.obj``, ...) that is a broken link, not a regular
+    file, or not readable, and a folder that cannot be listed (its meshes are not seen).
+
     Raises
     ------
     SceneError
@@ -54,10 +72,45 @@ def find_meshes(root: str | Path) -> list[Path]:
     """
     root = Path(root)
     if root.is_file():
-        return [root]
+        return [root], []
     if not root.is_dir():
         raise SceneError(f"{root}: no such file or folder")
-    return sorted(p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in SUPPORTED_SUFFIXES)
+    meshes, unreadable = [], []
+    for folder in [root, *sorted(p for p in root.rglob("*") if p.is_dir())]:
+        if not os.access(folder, os.R_OK | os.X_OK):
+            unreadable.append((folder, "cannot list the folder (permission denied); its meshes are skipped"))
+    for path in sorted(root.rglob("*")):
+        if path.suffix.lower() not in SUPPORTED_SUFFIXES or path.is_dir():
+            continue
+        if not path.exists():
+            unreadable.append((path, f"broken link to {os.readlink(path)}"))
+        elif not path.is_file():
+            unreadable.append((path, "not a regular file"))
+        elif not os.access(path, os.R_OK):
+            unreadable.append((path, "cannot read the file (permission denied)"))
+        else:
+            meshes.append(path)
+    return meshes, sorted(unreadable)
+
+
+def shared_names(paths: list[Path]) -> dict[Path, str]:
+    """Meshes of one folder with the same scene name (``room.glb``, ``room.obj``) -> why they are refused.
+
+    They would share one navmesh (``room.navmesh.*``) and one scene id; meshes of the same name in
+    different folders are told apart by their relative paths and are not listed.
+    """
+    groups: dict[tuple[Path, str], list[Path]] = {}
+    for path in paths:
+        groups.setdefault((path.parent, scene_name(path)), []).append(path)
+    refused = {}
+    for (_, name), group in groups.items():
+        for path in group if len(group) > 1 else ():
+            others = ", ".join(p.name for p in group if p != path)
+            refused[path] = (
+                f"{path}: scene name {name!r} is also that of {others} in the same folder "
+                f"(they would share one navmesh, {name}.navmesh.*, and one scene id); rename one"
+            )
+    return refused
 
 
 def navmesh_base(scene_path: str | Path, out_dir: str | Path | None = None, root: str | Path | None = None) -> Path:
@@ -80,14 +133,15 @@ def navmesh_files(base: str | Path) -> tuple[Path, Path]:
     return base.with_name(base.name + ".navmesh.npz"), base.with_name(base.name + ".navmesh.json")
 
 
-def save_navmesh(navmesh: NavMesh, base: str | Path) -> tuple[Path, Path]:
+def save_navmesh(navmesh: NavMesh, base: str | Path, scene: Scene | None = None) -> tuple[Path, Path]:
     """Write ``navmesh`` as ``BASE.navmesh.npz`` + ``.json`` atomically; returns the two paths.
 
     Both files are written as ``.BASE.PID.tmp.navmesh.*`` first and the sidecar gets the
-    SHA-256 of its npz (``npz_sha256``); then the old sidecar is removed, the npz and last the
-    sidecar are renamed into place. A process killed at any point leaves either the old
-    pair, or an npz without sidecar, or the new pair: never a pair :func:`cached_navmesh`
-    takes as valid. Temporary files of dead processes are removed.
+    SHA-256 of its npz (``npz_sha256``) and, given the ``scene`` it was built from, the up
+    axis and scale the scene was read with (``scene_up_axis``, ``scene_scale``); then the old
+    sidecar is removed, the npz and last the sidecar are renamed into place. A process killed
+    at any point leaves the old pair, an npz without sidecar, or the new pair: never a pair
+    :func:`cached_navmesh` takes as valid. Temporary files of dead processes are removed.
     """
     base = Path(base)
     npz, meta = navmesh_files(base)
@@ -98,6 +152,8 @@ def save_navmesh(navmesh: NavMesh, base: str | Path) -> tuple[Path, Path]:
         navmesh.save(tmp_npz)
         info = json.loads(tmp_meta.read_text())
         info["npz_sha256"] = file_hash(tmp_npz)
+        if scene is not None:
+            info["scene_up_axis"], info["scene_scale"] = scene.up_axis, float(scene.scale)
         tmp_meta.write_text(json.dumps(info, indent=2))
         meta.unlink(missing_ok=True)  # no moment pairs the new npz with the old sidecar
         os.replace(tmp_npz, npz)
@@ -135,12 +191,18 @@ def cached_navmesh(base: str | Path, scene: Scene, settings: NavMeshSettings) ->
 
     Valid: both files present and readable, the sidecar's ``npz_sha256`` is the npz's hash
     (a pair written by :func:`save_navmesh`, not left half-replaced by a killed process),
-    its source hash is the scene's and its settings (agent radius, height, ...) are ``settings``.
+    its source hash is the scene's, the up axis and scale it recorded (if any) are the
+    scene's, and its settings (agent radius, height, ...) are ``settings``.
     """
     npz, meta = navmesh_files(base)
     try:
-        recorded = json.loads(meta.read_text()).get("npz_sha256")
+        info = json.loads(meta.read_text())
+        recorded = info.get("npz_sha256")
         if not isinstance(recorded, str) or recorded != file_hash(npz):
+            return None
+        if info.get("scene_up_axis", scene.up_axis) != scene.up_axis:
+            return None
+        if info.get("scene_scale", scene.scale) != scene.scale:
             return None
         navmesh = NavMesh.load(npz, scene=scene)
     except (OSError, ValueError, AttributeError):  # missing, unreadable, corrupt (NavMeshError) or stale
@@ -176,7 +238,7 @@ def ensure_navmesh(
     navmesh = cached_navmesh(base, scene, settings)
     if navmesh is None:
         navmesh = build_navmesh(scene, settings)
-        save_navmesh(navmesh, base)
+        save_navmesh(navmesh, base, scene)
     return scene, navmesh
 
 
@@ -211,7 +273,7 @@ def build_one(
         scene = load_scene(path, up=up, scale=scale)
         navmesh = build_navmesh(scene, settings)
         base = navmesh_base(path, out_dir, root)
-        save_navmesh(navmesh, base)
+        save_navmesh(navmesh, base, scene)
     except (SceneError, NavMeshError, OSError) as exc:
         return BuildResult(path=path, seconds=time.perf_counter() - start, error=str(exc))
     return BuildResult(
@@ -233,12 +295,20 @@ def build_navmeshes(
     workers: int = 1,
     progress: bool = True,
 ) -> list[BuildResult]:
-    """Build the navmesh of every mesh under ``root``; a bad file is reported, not raised."""
+    """Build the navmesh of every mesh under ``root``; a bad file is reported, not raised.
+
+    The results, sorted by path, also hold a failed result for every unreadable entry
+    (:func:`scan_meshes`) and for meshes of one folder that share a scene name
+    (:func:`shared_names`; neither is built).
+    """
     root = Path(root)
-    paths = find_meshes(root)
+    found, unreadable = scan_meshes(root)
+    refused = shared_names(found)
+    paths = [p for p in found if p not in refused]
     out = Path(out_dir) if out_dir is not None else None
     bar = tqdm(total=len(paths), desc="navmeshes", unit="scene", disable=not progress)
-    results: list[BuildResult] = []
+    results: list[BuildResult] = [BuildResult(path=p, error=f"{p}: {why}") for p, why in unreadable]
+    results += [BuildResult(path=p, error=why) for p, why in refused.items()]
     if workers <= 1 or len(paths) <= 1:
         for p in paths:
             results.append(build_one(p, settings, out, root, up, scale))
@@ -250,4 +320,4 @@ def build_navmeshes(
                 results.append(future.result())
                 bar.update()
     bar.close()
-    return results
+    return sorted(results, key=lambda r: r.path)

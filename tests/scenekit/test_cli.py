@@ -114,3 +114,86 @@ def test_bad_style_is_rejected(capsys):
     with pytest.raises(SystemExit):
         main(["generate", "--style", "lidar", "--count", "1", "--out", "x"])
     assert "invalid choice" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ folders of real-world scans
+def test_meshes_of_one_folder_with_one_scene_name_are_refused_by_name(scans, tmp_path, capsys):
+    _room(scans / "a.obj", size=(3.0, 3.0))  # beside a.stl: both would be scene "a", navmesh a.navmesh.*
+    assert main(["build-navmesh", str(scans), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "1 built, 2 failed" in captured.out
+    assert f"{scans / 'a.obj'}: scene name 'a' is also that of a.stl in the same folder" in captured.err
+    assert f"{scans / 'a.stl'}: scene name 'a' is also that of a.obj" in captured.err
+    assert not list(scans.glob("a.navmesh.*")) and (scans / "sub" / "b.navmesh.npz").is_file()
+    eps = tmp_path / "eps.json.gz"
+    assert main(["episodes", str(scans), "--per-scene", "2", "--out", str(eps), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "scene name 'a' is also that of a.stl" in captured.err
+    assert "wrote 2 episodes from 1 of 3 scenes" in captured.out
+    assert {e.scene_id for e in load_episodes(eps)} == {"sub/b.ply"}
+
+
+def test_meshes_of_one_name_in_two_folders_get_two_navmeshes(tmp_path, capsys):
+    root = tmp_path / "scans"
+    for sub, size in (("x", (6.0, 4.0)), ("y", (5.0, 5.0))):
+        (root / sub).mkdir(parents=True)
+        _room(root / sub / "apt.ply", size=size)
+    navmeshes = tmp_path / "nav"
+    eps = tmp_path / "eps.json.gz"
+    args = ["episodes", str(root), "--per-scene", "2", "--out", str(eps), "--navmesh-dir", str(navmeshes), "--quiet"]
+    assert main(args) == 0
+    assert {e.scene_id for e in load_episodes(eps)} == {"x/apt.ply", "y/apt.ply"}
+    areas = {sub: NavMesh.load(navmeshes / sub / "apt").navigable_area for sub in ("x", "y")}
+    assert areas["x"] != areas["y"]  # one navmesh each, as build-navmesh --out lays them out
+    assert not list(navmeshes.glob("apt.navmesh.*"))
+
+
+def test_an_unreadable_mesh_under_a_folder_is_counted_and_named(scans, tmp_path, capsys):
+    (scans / "sub" / "gone.glb").symlink_to(tmp_path / "deleted.glb")
+    assert main(["build-navmesh", str(scans), "--out", str(tmp_path / "o"), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert "2 built, 1 failed" in captured.out
+    assert f"{scans / 'sub' / 'gone.glb'}: broken link to {tmp_path / 'deleted.glb'}" in captured.err
+
+
+def _no_rebuilds(monkeypatch):
+    import scenekit.navmesh.cache
+    import scenekit.navmesh.mesh
+
+    def refuse(scene, settings=None):
+        raise AssertionError(f"{scene.name}: rebuilt instead of reusing build-navmesh's navmesh")
+
+    monkeypatch.setattr(scenekit.navmesh.mesh, "build_navmesh", refuse)
+    monkeypatch.setattr(scenekit.navmesh.cache, "build_navmesh", refuse)
+
+
+def test_episodes_reuse_the_navmeshes_build_navmesh_wrote_next_to_the_meshes(scans, tmp_path, monkeypatch):
+    assert main(["build-navmesh", str(scans), "--quiet", "--agent-radius", "0.25"]) == 0
+    _no_rebuilds(monkeypatch)
+    eps = tmp_path / "eps.json.gz"
+    args = ["episodes", str(scans), "--per-scene", "2", "--out", str(eps), "--quiet", "--agent-radius", "0.25"]
+    assert main(args) == 0
+    assert len(load_episodes(eps)) == 4
+
+
+def test_episodes_reuse_build_navmesh_out_through_navmesh_dir(scans, tmp_path, monkeypatch):
+    out = tmp_path / "navmeshes"
+    assert main(["build-navmesh", str(scans), "--out", str(out), "--quiet"]) == 0
+    _no_rebuilds(monkeypatch)
+    eps = tmp_path / "eps.json.gz"
+    args = ["episodes", str(scans), "--per-scene", "2", "--out", str(eps), "--navmesh-dir", str(out), "--quiet"]
+    assert main(args) == 0
+    assert len(load_episodes(eps)) == 4
+
+
+def test_episodes_go_on_past_an_unusable_scene_and_fail_at_the_end(scans, tmp_path, capsys):
+    (scans / "broken.obj").write_text("v 0 0 0\nv 1 0 0\n")
+    _room(scans / "sub" / "tiny.ply", size=(1.5, 1.5), pillar=False)  # no island of radius 1.5 m
+    eps = tmp_path / "eps.json.gz"
+    assert main(["episodes", str(scans), "--per-scene", "2", "--out", str(eps), "--quiet"]) == 1
+    captured = capsys.readouterr()
+    assert f"scenekit: failed: {scans / 'broken.obj'}: " in captured.err and "no triangles" in captured.err
+    assert f"scenekit: failed: {scans / 'sub' / 'tiny.ply'}: scene 'sub/tiny.ply': no island" in captured.err
+    assert "wrote 4 episodes from 2 of 4 scenes" in captured.out and "2 failed, not in the file" in captured.out
+    assert {e.scene_id for e in load_episodes(eps)} == {"a.stl", "sub/b.ply"}
+    assert [e.episode_id for e in load_episodes(eps)] == ["0", "1", "2", "3"]

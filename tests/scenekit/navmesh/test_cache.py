@@ -93,3 +93,14 @@ def test_save_navmesh_replaces_a_pair_whole(room, tmp_path):
     assert (npz.name, meta.name) == ("room.navmesh.npz", "room.navmesh.json")
     assert cached_navmesh(base, scene, WIDE).navigable_area == pytest.approx(wide.navigable_area)
     assert _temporaries(tmp_path / "out") == []
+
+
+def test_a_navmesh_of_the_scene_read_another_way_is_not_reused(room, tmp_path):
+    # same file, same settings: only --scale / --up differ, and so does the geometry
+    base = navmesh_base(room, tmp_path / "cache")
+    _, metres = ensure_navmesh(room, NavMeshSettings(), tmp_path / "cache")
+    assert cached_navmesh(base, load_scene(room), NavMeshSettings()) is not None
+    assert cached_navmesh(base, load_scene(room, scale=2.0), NavMeshSettings()) is None
+    assert cached_navmesh(base, load_scene(room, up="y"), NavMeshSettings()) is None
+    _, doubled = ensure_navmesh(room, NavMeshSettings(), tmp_path / "cache", scale=2.0)
+    assert doubled.navigable_area > 3 * metres.navigable_area  # rebuilt at twice the size, not reused
