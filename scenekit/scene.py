@@ -11,22 +11,46 @@ How ``up="auto"`` decides
 -------------------------
 File-format conventions are not enough (glTF is y-up by specification, but a node
 transform may already have rotated the content to z-up, as in Habitat's
-``simple_room.glb``). So "auto" looks at the geometry *after* node transforms:
-indoor scenes and terrain are dominated by floors (and ceilings), whose normals are
-parallel to the up axis. For each candidate axis (y and z) it sums the area of
-triangles whose normal is within 25 degrees of that axis; the axis with the larger
-sum is up. If the two sums are within 10% of each other (a cube-like object) the
-format's convention decides: y for glTF/OBJ, z for PLY/STL.
+``simple_room.glb``), and neither is "which axis has most horizontal area" (a
+ScanNet room has no ceiling and walls as large as its floor). So "auto" reads the
+geometry *after* node transforms both ways, y up and z up, and asks of each reading
+what floors are (:func:`survey_reading`, a coarse heightfield of the reading):
+
+- ``floor_m2``: upward-facing surface that is the lowest walkable surface of its
+  column with at least the agent's height (LoCoBot, 0.8 m) of headroom above,
+  one cell in from its edges (wall tops and slivers do not count);
+- ``enclosed_empty_m2``: columns with no floor and nothing at the bottom of the scene
+  that are enclosed by geometry - walls standing round a missing floor.
+
+A reading's score is the sum of the two; the higher score wins and
+``confidence = 1 - runner-up / winner`` (0 = a tie, 1 = only one reading has any
+floor). Below ``UP_REFUSE_CONFIDENCE`` or when most of the winner's score is missing
+floor (a mesh of walls only), :func:`load_scene` raises a :class:`SceneError` naming
+the file and pointing at ``up=`` / ``--up``; below ``UP_WARN_CONFIDENCE`` it warns
+(:class:`SceneWarning`) and, in such a close call only, takes the file format's
+convention (y for glTF/OBJ, z for PLY/STL). The scores and the confidence are kept in
+``Scene.info["up"]``.
 
 A y-up file is converted with the rotation (x, y, z) -> (x, -z, y), which keeps
 the frame right-handed and maps +y to +z.
 
 How the unit is chosen
 ----------------------
-``scale`` multiplies coordinates into meters. When None, the largest horizontal
-extent decides: above 5,000 units the file is taken as millimeters (x0.001),
-above 500 units as centimeters (x0.01), else meters. After scaling, a largest
-extent under 0.5 m or over 10 km is rejected as absurd.
+``scale`` multiplies coordinates into meters. When None the file stays in meters
+unless the evidence for another unit is unambiguous (:func:`choose_scale`):
+
+- meters are implausible (largest extent over ``MAX_EXTENT_M`` = 10 km or height over
+  ``MAX_HEIGHT_M`` = 1 km) and exactly one of centimeters / millimeters makes the
+  scene plausible, or exactly one of them gives storeys (floors under a ceiling
+  0.8 to ``STOREY_MAX_M`` = 6 m above); or
+- meters are plausible but no floor has a ceiling at storey height, while exactly one
+  of centimeters / millimeters puts most of the floor under storey-height ceilings
+  and leaves a scene at least ``MIN_BUILDING_M`` = 2 m across.
+
+A rescale always warns (:class:`SceneWarning`); an implausible scene with no
+unambiguous unit raises a :class:`SceneError` asking for ``scale=`` / ``--scale``.
+The decision and its evidence are kept in ``Scene.info["scale"]``. After scaling, a
+largest extent under 0.5 m or over 10 km is rejected as absurd.
 """
 
 from __future__ import annotations
@@ -40,20 +64,37 @@ import numpy as np
 SUPPORTED_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
 UP_CHOICES = ("auto", "y", "z")
 
-#: Largest extent (file units) above which a file is taken to be in millimeters.
-MILLIMETER_EXTENT = 5000.0
-#: Largest extent (file units) above which a file is taken to be in centimeters.
-CENTIMETER_EXTENT = 500.0
 #: Accepted range of the largest extent after scaling, meters.
 MIN_EXTENT_M = 0.5
 MAX_EXTENT_M = 10_000.0
+#: Tallest plausible scene in meters (vertical extent); a taller one suggests cm or mm.
+MAX_HEIGHT_M = 1_000.0
+#: Highest ceiling above a floor that still makes a storey, meters.
+STOREY_MAX_M = 6.0
+#: Smallest largest-extent a rescaled scene may have, meters (a room, not a toy).
+MIN_BUILDING_M = 2.0
+#: Units tried when ``scale`` is None: meters first, then centimeters and millimeters.
+UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+#: The agent whose headroom defines a floor for the up/unit evidence (LoCoBot), meters.
+SURVEY_AGENT_HEIGHT = 0.8
+#: Columns along the longer horizontal side of the coarse survey grid.
+SURVEY_COLUMNS = 200
+#: Up-axis confidence below which loading refuses (a near tie), and below which it warns.
+UP_REFUSE_CONFIDENCE = 0.15
+UP_WARN_CONFIDENCE = 0.35
 
+#: Each format's usual up axis: decides only a close call (``UP_WARN_CONFIDENCE``), with a warning.
 _FORMAT_UP = {".glb": "y", ".gltf": "y", ".obj": "y", ".ply": "z", ".stl": "z"}
 _Y_TO_Z = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
 class SceneError(ValueError):
     """A scene file cannot be used; the message names the file and the problem."""
+
+
+class SceneWarning(UserWarning):
+    """A scene loaded, but a guess was made (unit rescaled, up axis not clear-cut); the message
+    names the file, the guess and the option that overrides it."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +118,12 @@ class Scene:
         The file's up axis as chosen ("y" or "z").
     scale : float
         Factor applied to file units to get meters.
+    stats : dict
+        Free-form statistics of generated scenes (``kind_counts``, ...).
+    info : dict
+        How the file was read: ``info["up"]`` (axis, requested, confidence, per-reading
+        evidence) and ``info["scale"]`` (value, unit, requested, rescaled, evidence); see
+        the module docstring. Empty for scenes built from arrays.
     """
 
     vertices: np.ndarray
@@ -87,6 +134,7 @@ class Scene:
     up_axis: str = "z"
     scale: float = 1.0
     stats: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -154,19 +202,30 @@ def load_scene(path: str | Path, up: str = "auto", scale: float | None = None) -
     path : str or Path
         A .glb, .gltf, .obj, .ply or .stl file.
     up : {"auto", "y", "z"}
-        The file's up axis; "auto" decides from the geometry (module docstring).
+        The file's up axis; "auto" decides from the floors of the geometry (module docstring).
     scale : float or None
-        File units to meters (0.01 for centimeters); None detects mm/cm/m from the extent.
+        File units to meters (0.01 for centimeters); None keeps meters unless another
+        unit is unambiguous (module docstring).
 
     Raises
     ------
     SceneError
         Missing file, unknown format, unreadable content, no triangles, NaN/inf
-        vertices, or an absurd extent; the message names the file.
+        vertices, an up axis or unit that cannot be told, or an absurd extent; the
+        message names the file.
+
+    Warns
+    -----
+    SceneWarning
+        When the unit was rescaled or the up axis was a close call.
     """
+    if not isinstance(path, (str, Path)):
+        raise SceneError(f"load_scene: path must be a str or pathlib.Path of a mesh file, got {type(path).__name__}")
     path = Path(path)
-    if up not in UP_CHOICES:
+    if not isinstance(up, str) or up not in UP_CHOICES:
         raise SceneError(f"{path}: up must be one of {', '.join(UP_CHOICES)}, got {up!r}")
+    if scale is not None and (isinstance(scale, bool) or not isinstance(scale, (int, float, np.integer, np.floating))):
+        raise SceneError(f"{path}: scale must be a positive finite number or None, got {scale!r}")
     if scale is not None and not (np.isfinite(scale) and scale > 0):
         raise SceneError(f"{path}: scale must be a positive finite number, got {scale!r}")
     if not path.exists():
@@ -178,17 +237,27 @@ def load_scene(path: str | Path, up: str = "auto", scale: float | None = None) -
         raise SceneError(
             f"{path}: unknown mesh format {suffix or '(no suffix)'!r}; supported: {', '.join(SUPPORTED_SUFFIXES)}"
         )
+    label = str(path)
     vertices, faces = _read_flat(path)
-    _check_arrays(vertices, faces, str(path))
-    vertices, faces = _clean(vertices, faces, str(path))
+    _check_arrays(vertices, faces, label)
+    vertices, faces = _clean(vertices, faces, label)
 
-    up_axis = _choose_up(vertices, faces, suffix) if up == "auto" else up
-    if up_axis == "y":
-        vertices = vertices @ _Y_TO_Z.T
+    _check_extent(vertices, label, [scale] if scale is not None else list(UNIT_SCALES.values()))
+    readings = {}
+    if up == "auto":
+        readings = {axis: survey_reading(_as_z_up(vertices, axis), faces, axis) for axis in ("y", "z")}
+        up_axis, up_info = choose_up(readings, label, scale, _FORMAT_UP[suffix])
+    else:
+        up_axis, up_info = up, {"axis": up, "requested": up}
+    up_info["format_convention"] = _FORMAT_UP[suffix]
+    vertices = _as_z_up(vertices, up_axis)
     if scale is None:
-        scale = _detect_scale(vertices)
+        survey = readings.get(up_axis) or survey_reading(vertices, faces, up_axis)
+        scale, scale_info = choose_scale(survey, label)
+    else:
+        scale_info = {"value": float(scale), "requested": float(scale), "rescaled": False}
     vertices = vertices * scale
-    _check_extent(vertices, str(path))
+    _check_extent(vertices, label)
     return Scene(
         vertices=np.ascontiguousarray(vertices),
         faces=np.ascontiguousarray(faces),
@@ -197,6 +266,278 @@ def load_scene(path: str | Path, up: str = "auto", scale: float | None = None) -
         source_hash=file_hash(path),
         up_axis=up_axis,
         scale=float(scale),
+        info={"up": up_info, "scale": scale_info},
+    )
+
+
+def _as_z_up(vertices: np.ndarray, axis: str) -> np.ndarray:
+    """``vertices`` read with ``axis`` ("y" or "z") up, turned to z up (module docstring)."""
+    return vertices @ _Y_TO_Z.T if axis == "y" else vertices
+
+
+# ----------------------------------------------------------------- evidence: floors of a reading
+@dataclass(frozen=True)
+class Survey:
+    """A coarse heightfield of one reading of a file (its vertices turned so that ``axis`` is up),
+    in file units, from which floors are measured at any candidate unit (:func:`floor_evidence`).
+
+    Attributes
+    ----------
+    axis : str
+        The file axis read as up ("y" or "z").
+    shape : (ny, nx)
+        Grid size in columns.
+    cell : float
+        Column side, file units.
+    walk_column : (w,) int64
+        Flat column index ``j * nx + i`` of each span with a walkable top, sorted by (column, height).
+    walk_headroom : (w,) float64
+        Free height above that top, file units (inf when nothing is above).
+    lowest_bottom : (ny * nx,) float64
+        Bottom of the lowest span of each column above ``bottom``, file units (inf for an empty column).
+    extent : (3,) float64
+        Bounding box size in the reading (x, y horizontal, z up), file units.
+    """
+
+    axis: str
+    shape: tuple
+    cell: float
+    walk_column: np.ndarray
+    walk_headroom: np.ndarray
+    lowest_bottom: np.ndarray
+    extent: np.ndarray
+
+
+def survey_reading(vertices: np.ndarray, faces: np.ndarray, axis: str) -> Survey:
+    """Rasterize one reading of a mesh on a coarse grid (``SURVEY_COLUMNS`` along its longer side).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float64
+        Vertex positions in file units, already turned so that the reading's up is +z.
+    faces : (m, 3) int64
+    axis : str
+        The file axis this reading takes as up, kept for reports.
+    """
+    from scenekit.navmesh.heightfield import rasterize_triangles, span_headroom
+
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    extent = hi - lo
+    cell = max(float(extent[:2].max()) / SURVEY_COLUMNS, 1e-9 * max(float(extent.max()), 1e-300))
+    nx = int(np.ceil(extent[0] / cell)) + 3
+    ny = int(np.ceil(extent[1] / cell)) + 3
+    cell_height = cell / 2
+    tri = (vertices - lo)[faces]  # corner at the origin: voxel indices stay small
+    tri[:, :, :2] += cell  # one empty column round the scene
+    hf = rasterize_triangles(
+        tri, 0.0, 0.0, nx, ny, cell, cell_height, 45.0, cell_height, underside_tolerance=cell_height / 4
+    )
+    headroom = span_headroom(hf, cell_height)
+    lowest = np.full(nx * ny, np.inf)
+    np.minimum.at(lowest, hf.column, hf.bottom * cell_height)
+    return Survey(
+        axis=axis,
+        shape=(ny, nx),
+        cell=cell,
+        walk_column=hf.column[hf.walkable],
+        walk_headroom=headroom[hf.walkable],
+        lowest_bottom=lowest,
+        extent=extent,
+    )
+
+
+def floor_evidence(survey: Survey, scale: float, agent_height: float = SURVEY_AGENT_HEIGHT) -> dict:
+    """What floors a reading has when its file unit is ``scale`` meters.
+
+    Returns
+    -------
+    dict
+        ``floor_m2``: lowest walkable surface of each column with at least ``agent_height``
+        (meters) of headroom, one cell in from its edges; ``storey_m2``: the part of it under a
+        ceiling at most ``STOREY_MAX_M`` above; ``enclosed_empty_m2``: columns with no floor and
+        nothing within ``agent_height`` of the scene's bottom, enclosed by other columns (walls
+        round a missing floor). All m^2, rounded to 0.01.
+    """
+    from scipy import ndimage
+
+    ny, nx = survey.shape
+    need = agent_height / scale
+    ok = survey.walk_headroom >= need
+    columns, first = np.unique(survey.walk_column[ok], return_index=True)
+    floor = np.zeros(ny * nx, dtype=bool)
+    floor[columns] = True
+    roofed = np.zeros(ny * nx, dtype=bool)
+    roofed[columns] = survey.walk_headroom[ok][first] <= STOREY_MAX_M / scale
+    inner = ndimage.binary_erosion(floor.reshape(ny, nx)).reshape(-1)
+    empty = (~floor & (survey.lowest_bottom >= need)).reshape(ny, nx)
+    labels, _ = ndimage.label(empty)
+    outside = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
+    enclosed = empty & ~np.isin(labels, outside)
+    cell_m2 = (survey.cell * scale) ** 2
+    return {
+        "floor_m2": round(float(inner.sum() * cell_m2), 2),
+        "storey_m2": round(float((inner & roofed).sum() * cell_m2), 2),
+        "enclosed_empty_m2": round(float(enclosed.sum() * cell_m2), 2),
+    }
+
+
+def choose_up(
+    readings: dict, label: str, scale: float | None = None, convention: str | None = None
+) -> tuple[str, dict]:
+    """The up axis ("y" or "z") from the floors of both readings, and its report for ``Scene.info``.
+
+    Each reading is measured in its own likely unit (``scale`` when given, else
+    :func:`choose_scale`'s guess, meters where that is unsure) and compared in file units.
+    In a close call (``confidence < UP_WARN_CONFIDENCE``) the file format's ``convention``
+    ("y" for glTF/OBJ, "z" for PLY/STL), when given, is taken, and the warning says so.
+
+    Raises
+    ------
+    SceneError
+        When neither reading has floors, when the readings nearly tie
+        (``confidence < UP_REFUSE_CONFIDENCE``) or when the winner is mostly walls round a
+        missing floor; the message names the file, gives the evidence and points at ``up=``.
+
+    Warns
+    -----
+    SceneWarning
+        When ``confidence < UP_WARN_CONFIDENCE``.
+    """
+    import warnings
+
+    evidence, score = {}, {}
+    for axis, survey in readings.items():
+        s = scale if scale is not None else (_guess_scale(survey) or 1.0)
+        evidence[axis] = {"unit_scale": s, **floor_evidence(survey, s)}
+        # file units^2, so readings measured in different units compare
+        score[axis] = (evidence[axis]["floor_m2"] + evidence[axis]["enclosed_empty_m2"]) / s**2
+    best, other = sorted(score, key=lambda a: (-score[a], a))
+    confidence = 1.0 - score[other] / score[best] if score[best] > 0 else 0.0
+    info = {
+        "axis": best,
+        "requested": "auto",
+        "confidence": round(float(confidence), 3),
+        "evidence": evidence,
+    }
+    seen = "; ".join(
+        f"{a} up: floor {e['floor_m2']:g} m^2, walled-in area without floor {e['enclosed_empty_m2']:g} m^2"
+        for a, e in sorted(evidence.items())
+    )
+    fix = "pass up='y' or up='z' (scenekit --up y|z) to choose"
+    if score[best] == 0:
+        raise SceneError(
+            f"{label}: cannot tell the up axis: neither reading has an upward-facing floor with "
+            f"{SURVEY_AGENT_HEIGHT:g} m of headroom ({seen}); {fix}"
+        )
+    win = evidence[best]
+    if win["floor_m2"] < win["enclosed_empty_m2"]:
+        raise SceneError(
+            f"{label}: no floor: with {best} up, walls enclose {win['enclosed_empty_m2']:g} m^2 with no floor "
+            f"under them (only {win['floor_m2']:g} m^2 of floor; {seen}); a scan missing its floor, "
+            f"or {fix}"
+        )
+    if confidence < UP_REFUSE_CONFIDENCE:
+        raise SceneError(
+            f"{label}: cannot tell the up axis: y up and z up give about as much floor "
+            f"(confidence {confidence:.2f} < {UP_REFUSE_CONFIDENCE}; {seen}); {fix}"
+        )
+    if confidence < UP_WARN_CONFIDENCE:
+        chosen = convention if convention in readings else best
+        why = f"the floors favour {best} up" + (
+            f" and the file format's convention is {convention} up" if convention in readings else ""
+        )
+        info.update(axis=chosen, note=f"close call (confidence {confidence:.2f}): {why}")
+        warnings.warn(
+            SceneWarning(
+                f"{label}: took {chosen} as up, but it was a close call (confidence {confidence:.2f}, {why}; "
+                f"{seen}); if the scene is on its side, {fix}"
+            ),
+            stacklevel=3,
+        )
+        return chosen, info
+    return best, info
+
+
+# ------------------------------------------------------------------- evidence: the file's unit
+def _plausible(survey: Survey, scale: float) -> bool:
+    """The reading's extent makes sense in meters after ``scale``."""
+    return (
+        MIN_EXTENT_M <= float(survey.extent.max()) * scale <= MAX_EXTENT_M
+        and float(survey.extent[2]) * scale <= MAX_HEIGHT_M
+    )
+
+
+def _unit_candidates(survey: Survey) -> tuple[list[str], dict]:
+    """Units other than meters whose evidence is unambiguous, and the evidence of every unit."""
+    evidence = {
+        unit: {"plausible": _plausible(survey, s), **floor_evidence(survey, s)} for unit, s in UNIT_SCALES.items()
+    }
+
+    def storeys(unit):  # most of the floor under storey-height ceilings
+        e = evidence[unit]
+        return e["floor_m2"] > 0 and e["storey_m2"] >= 0.5 * e["floor_m2"]
+
+    others = [u for u in UNIT_SCALES if u != "m" and evidence[u]["plausible"]]
+    if evidence["m"]["plausible"]:
+        if evidence["m"]["storey_m2"] > 0.1 * evidence["m"]["floor_m2"]:
+            return [], evidence  # storeys in meters: meters
+        wins = [u for u in others if storeys(u) and float(survey.extent.max()) * UNIT_SCALES[u] >= MIN_BUILDING_M]
+        return wins, evidence
+    with_storeys = [u for u in others if storeys(u)]
+    return (with_storeys if with_storeys else others), evidence
+
+
+def _guess_scale(survey: Survey) -> float | None:
+    """The unit :func:`choose_scale` would pick, or None where it would refuse (no warnings)."""
+    wins, evidence = _unit_candidates(survey)
+    if len(wins) == 1:
+        return UNIT_SCALES[wins[0]]
+    if not wins and evidence["m"]["plausible"]:
+        return 1.0
+    return None
+
+
+def choose_scale(survey: Survey, label: str) -> tuple[float, dict]:
+    """File units to meters for the chosen reading, and its report for ``Scene.info``.
+
+    Meters unless another unit is unambiguous (module docstring); a rescale warns.
+
+    Raises
+    ------
+    SceneError
+        When meters are implausible and no single other unit fits; the message names the
+        file, the extent and what each unit would give, and asks for ``scale=``.
+    """
+    import warnings
+
+    wins, evidence = _unit_candidates(survey)
+    info = {"requested": None, "evidence": evidence}
+    size = float(survey.extent.max())
+    if len(wins) == 1:
+        unit = wins[0]
+        scale = UNIT_SCALES[unit]
+        e = evidence[unit]
+        info.update(value=scale, unit=unit, rescaled=True)
+        warnings.warn(
+            SceneWarning(
+                f"{label}: read as {unit} (x{scale:g}): {size:g} units across is {size * scale:.3g} m "
+                f"with {e['storey_m2']:g} of {e['floor_m2']:g} m^2 of floor under storey-height ceilings; "
+                f"pass scale=1 (scenekit --scale 1) if the file is in meters"
+            ),
+            stacklevel=3,
+        )
+        return scale, info
+    if not wins and evidence["m"]["plausible"]:
+        info.update(value=1.0, unit="m", rescaled=False)
+        return 1.0, info
+    options = ", ".join(
+        f"{u}: {size * UNIT_SCALES[u]:.3g} m across, {evidence[u]['storey_m2']:g} m^2 under storey ceilings"
+        for u in UNIT_SCALES
+    )
+    raise SceneError(
+        f"{label}: cannot tell the unit: {size:g} units across and {float(survey.extent[2]):g} high is implausible "
+        f"in meters and no single other unit fits ({options}); pass scale= (scenekit --scale 0.01 for "
+        f"centimeters, 0.001 for millimeters)"
     )
 
 
@@ -261,32 +602,12 @@ def _clean(vertices: np.ndarray, faces: np.ndarray, label: str) -> tuple[np.ndar
     return vertices[used], remap.reshape(-1, 3).astype(np.int64)
 
 
-def _choose_up(vertices: np.ndarray, faces: np.ndarray, suffix: str) -> str:
-    tri = vertices[faces]
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    area = 0.5 * np.linalg.norm(n, axis=1)
-    unit = n / np.maximum(2 * area[:, None], 1e-300)
-    cos25 = np.cos(np.radians(25.0))
-    score_y = area[np.abs(unit[:, 1]) > cos25].sum()
-    score_z = area[np.abs(unit[:, 2]) > cos25].sum()
-    if abs(score_y - score_z) <= 0.1 * max(score_y, score_z, 1e-300):
-        return _FORMAT_UP[suffix]
-    return "y" if score_y > score_z else "z"
-
-
-def _detect_scale(vertices: np.ndarray) -> float:
-    extent = float((vertices.max(axis=0) - vertices.min(axis=0))[:2].max())
-    if extent > MILLIMETER_EXTENT:
-        return 0.001
-    if extent > CENTIMETER_EXTENT:
-        return 0.01
-    return 1.0
-
-
-def _check_extent(vertices: np.ndarray, label: str) -> None:
+def _check_extent(vertices: np.ndarray, label: str, scales=(1.0,)) -> None:
+    """Raise unless the largest extent times one of ``scales`` lies in ``MIN_EXTENT_M..MAX_EXTENT_M``."""
     largest = float((vertices.max(axis=0) - vertices.min(axis=0)).max())
-    if not (MIN_EXTENT_M <= largest <= MAX_EXTENT_M):
+    if not any(MIN_EXTENT_M <= largest * s <= MAX_EXTENT_M for s in scales):
+        meters = largest * scales[0] if len(scales) == 1 else largest
         raise SceneError(
-            f"{label}: absurd extent {largest:.3g} m after scaling "
+            f"{label}: absurd extent {meters:.3g} m{' after scaling' if len(scales) == 1 else ' (as meters)'} "
             f"(expected {MIN_EXTENT_M}..{MAX_EXTENT_M:g} m; pass scale= or --scale)"
         )

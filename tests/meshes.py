@@ -73,3 +73,20 @@ def two_storey(width: float, depth: float, slab: float, height: float = 2.43) ->
     ``height``) and the same room above whose floor is ``slab`` m above that ceiling (a thin slab,
     as in Matterport/Gibson meshes). The default height is off the 5 cm voxel grid on purpose."""
     return closed_room(width, depth, 0.0, height) + closed_room(width, depth, height + slab, height)
+
+
+#: z up -> y up, the inverse of ``scenekit.scene``'s y-up conversion: a file written with it is y up.
+Z_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+
+
+def write_parts(path, parts, up: str = "z", scale: float = 1.0) -> str:
+    """A mesh file (format from the suffix) of (vertices, faces) parts given z up in meters, written
+    with ``up`` ("z" or "y") as the file's up axis and coordinates in units of ``1 / scale`` m
+    (``scale=100`` writes centimeters); returns the path as a string."""
+    offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
+    v = np.concatenate([v for v, _ in parts]) * scale
+    f = np.concatenate([f + o for (_, f), o in zip(parts, offsets)])
+    if up == "y":
+        v = v @ Z_TO_Y.T
+    trimesh.Trimesh(v, f, process=False).export(path)
+    return str(path)

@@ -104,6 +104,7 @@ def rasterize_triangles(
     cell_height: float,
     max_slope_deg: float,
     max_climb: float,
+    underside_tolerance: float = UNDERSIDE_TOLERANCE,
 ) -> Heightfield:
     """Stage 1: triangles -> merged solid spans per column.
 
@@ -139,6 +140,9 @@ def rasterize_triangles(
         facing down is an underside.
     max_climb : float
         Flag-merge threshold, meters.
+    underside_tolerance : float
+        How far (meters) below a walkable surface an underside still covers it
+        (default ``UNDERSIDE_TOLERANCE``).
     """
     tri = np.asarray(triangles, dtype=np.float64)
     u = (tri[:, :, 0] - x0) / cell_size  # (m, 3) grid units
@@ -216,7 +220,7 @@ def rasterize_triangles(
             )
         )
         start = stop
-    return _merge_spans(*(np.concatenate(parts) for parts in zip(*pieces)), max_climb)
+    return _merge_spans(*(np.concatenate(parts) for parts in zip(*pieces)), max_climb, underside_tolerance)
 
 
 def _ramp(n: np.ndarray) -> np.ndarray:
@@ -281,7 +285,7 @@ def _rasterize_chunk(
     return column, low_v, high_v, high, walkable[tri], underside[tri], center_z
 
 
-def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) -> Heightfield:
+def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb, underside_tolerance) -> Heightfield:
     """Union of overlapping or touching fragments per column (see rasterize_triangles)."""
     if len(column) == 0:
         empty = np.zeros(0, dtype=np.int64)
@@ -303,7 +307,7 @@ def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) ->
     near_top = flag & (high_z >= top_z[span_id] - max_climb - 1e-9)
     # covered: an underside at (or just under) the walkable surface; one lower is the bottom of the slab
     surface_z = np.maximum.reduceat(np.where(near_top, high_z, -np.inf), first)
-    covered = under & (high_z >= surface_z[span_id] - UNDERSIDE_TOLERANCE)
+    covered = under & (high_z >= surface_z[span_id] - underside_tolerance)
     walkable = (np.bincount(span_id, weights=near_top, minlength=len(first)) > 0) & (
         np.bincount(span_id, weights=covered, minlength=len(first)) == 0
     )
@@ -312,6 +316,15 @@ def _merge_spans(column, low, high, high_z, flag, under, center_z, max_climb) ->
     return Heightfield(
         column=column[first], bottom=low[first], top=top, top_z=top_z, floor_z=floor_z, walkable=walkable
     )
+
+
+def span_headroom(hf: Heightfield, cell_height: float) -> np.ndarray:
+    """(s,) float64: free height above each span's top to the bottom of the next span of its column,
+    meters (``inf`` for the highest span of a column)."""
+    headroom = np.full(len(hf.column), np.inf)
+    same = hf.column[1:] == hf.column[:-1]
+    headroom[:-1][same] = (hf.bottom[1:][same] - hf.top[:-1][same]) * cell_height
+    return headroom
 
 
 def filter_walkable_spans(hf: Heightfield, agent_height: float, cell_height: float) -> WalkableSpans:

@@ -1,10 +1,13 @@
 """scenekit.load_scene: formats, up axis, units, cleaning and bad input."""
 
+import warnings
+
 import numpy as np
 import pytest
 import trimesh
 
-from scenekit.scene import Scene, SceneError, load_scene
+from scenekit.scene import Scene, SceneError, SceneWarning, load_scene
+from tests.meshes import box, closed_room, quad, write_parts
 
 # (file, up axis chosen, (min, max) of the z-up bounds in meters, roughly)
 REAL_SCENES = [
@@ -17,9 +20,21 @@ REAL_SCENES = [
 ]
 
 
+#: Real scenes whose up axis is a close call on geometry alone (a furnished room taller than deep,
+#: a third of its floor missing): loading warns and takes the format's convention.
+CLOSE_CALLS = ("van-gogh-room.mesh.ply",)
+
+
 @pytest.mark.parametrize("name,up,bounds", REAL_SCENES)
 def test_real_scenes_load_z_up_in_meters(shared_scenes, name, up, bounds):
-    scene = load_scene(shared_scenes / name)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        scene = load_scene(shared_scenes / name)
+    close = [w for w in caught if issubclass(w.category, SceneWarning)]
+    assert bool(close) == (name in CLOSE_CALLS)
+    if close:
+        assert "close call" in str(close[0].message) and "--up" in str(close[0].message)
+    assert scene.info["up"]["axis"] == up and scene.info["scale"]["rescaled"] is False
     assert scene.up_axis == up
     assert scene.scale == 1.0
     assert scene.triangle_count > 50
@@ -50,14 +65,84 @@ def test_y_up_conversion_is_right_handed(tmp_path):
     assert scene.vertices[:, 1].max() == pytest.approx(3.0)
 
 
-def test_centimeter_file_is_scaled(tmp_path):
-    box = trimesh.creation.box(extents=[800.0, 600.0, 250.0])  # an 8 x 6 m room in cm, z up
-    path = tmp_path / "room_cm.stl"
-    box.export(path)
+def test_centimeter_room_with_a_ceiling_is_rescaled_with_a_warning(tmp_path):
+    path = write_parts(tmp_path / "room_cm.stl", closed_room(8.0, 6.0, height=2.5), scale=100.0)
+    with pytest.warns(SceneWarning, match=r"room_cm.stl: read as cm \(x0.01\).*--scale 1"):
+        scene = load_scene(path)
+    assert scene.scale == 0.01 and scene.info["scale"]["unit"] == "cm" and scene.info["scale"]["rescaled"]
+    np.testing.assert_allclose(scene.extent, [8.2, 6.2, 2.5], atol=1e-6)
+    assert load_scene(path, scale=0.001).extent[0] == pytest.approx(0.82)
+
+
+def test_millimeter_house_with_ceilings_is_rescaled_with_a_warning(tmp_path):
+    path = write_parts(tmp_path / "house_mm.ply", closed_room(12.0, 9.0, height=2.6), scale=1000.0)
+    with pytest.warns(SceneWarning, match="house_mm.ply: read as mm"):
+        scene = load_scene(path)
+    assert scene.scale == 0.001 and scene.up_axis == "z"
+
+
+def test_a_6_km_terrain_stays_in_meters(tmp_path):
+    """6,000 units across is not evidence of millimeters: flat ground with hills stays in meters, silently."""
+    rng = np.random.default_rng(0)
+    hills = [
+        box((x, y, 0.0), (x + 40.0, y + 40.0, h))
+        for x, y, h in zip(*rng.uniform(0, 5900, (2, 30)), rng.uniform(5, 60, 30))
+    ]
+    path = write_parts(tmp_path / "terrain.ply", [quad(0.0, 0.0, 6000.0, 6000.0), *hills])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene = load_scene(path)
+    assert scene.scale == 1.0 and scene.up_axis == "z" and not scene.info["scale"]["rescaled"]
+    assert scene.extent[0] == pytest.approx(6000.0)
+
+
+def test_a_solid_block_of_unknown_unit_stays_in_meters(tmp_path):
+    """800 x 600 x 250 units could be an 8 m room in cm, but a solid block has no storeys to show it."""
+    path = tmp_path / "block.stl"
+    trimesh.creation.box(extents=[800.0, 600.0, 250.0]).export(path)
     scene = load_scene(path)
-    assert scene.scale == 0.01
-    np.testing.assert_allclose(scene.extent, [8.0, 6.0, 2.5], atol=1e-9)
-    assert load_scene(path, scale=0.001).extent[0] == pytest.approx(0.8)
+    assert scene.scale == 1.0 and scene.info["scale"]["unit"] == "m"
+
+
+def test_an_implausible_scene_with_no_single_unit_is_refused(tmp_path):
+    """1,800 units high is implausible in meters; with no ceiling, cm (18 m walls) and mm (1.8 m) both fit."""
+    path = write_parts(tmp_path / "scan_mm.obj", closed_room(5.0, 4.0, height=1.8, ceiling=False), scale=1000.0)
+    with pytest.raises(SceneError, match=r"scan_mm.obj: cannot tell the unit.*--scale 0.01.*0.001"):
+        load_scene(path)
+    assert load_scene(path, scale=0.001).extent[2] == pytest.approx(1.8)
+
+
+# ------------------------------------------------------------------------- up axis
+@pytest.mark.parametrize("suffix", [".obj", ".glb", ".ply"])
+@pytest.mark.parametrize("up", ["z", "y"])
+@pytest.mark.parametrize("size", [(5.0, 4.0, 1.8), (4.0, 4.0, 2.0), (6.0, 3.0, 1.4)])
+def test_a_room_without_ceiling_is_read_the_right_way_up_in_every_format(tmp_path, suffix, up, size):
+    """ScanNet-like: walls 1.4-2 m high and no ceiling; the walls are as large as the floor."""
+    width, depth, height = size
+    path = write_parts(tmp_path / f"scan{suffix}", closed_room(width, depth, height=height, ceiling=False), up=up)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene = load_scene(path)
+    assert scene.up_axis == up
+    np.testing.assert_allclose(scene.extent, [width + 0.2, depth + 0.2, height], atol=1e-6)
+    report = scene.info["up"]
+    assert report["axis"] == up and report["requested"] == "auto" and report["confidence"] >= 0.35
+    floors = {axis: e["floor_m2"] for axis, e in report["evidence"].items()}
+    assert floors[up] > 0.8 * (width - 0.1) * (depth - 0.1)  # the floor less one survey cell round it
+    assert floors["y" if up == "z" else "z"] < 0.6 * floors[up]  # a wall, read as a floor
+
+
+def test_a_mesh_of_walls_without_floor_is_refused(tmp_path):
+    path = write_parts(tmp_path / "walls.glb", closed_room(5.0, 4.0, height=1.8, ceiling=False)[1:])
+    with pytest.raises(SceneError, match=r"walls.glb: no floor: with z up, walls enclose 19.\d+ m\^2.*--up"):
+        load_scene(path)
+    assert load_scene(path, up="y").up_axis == "y"  # the user may still insist
+
+
+def test_up_given_is_reported_and_not_guessed(tmp_path):
+    path = write_parts(tmp_path / "room.obj", closed_room(5.0, 4.0))
+    scene = load_scene(path, up="z")
+    assert scene.info["up"] == {"axis": "z", "requested": "z", "format_convention": "y"}
 
 
 def test_degenerate_and_duplicate_faces_are_removed():

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import json
+import warnings
 
 import numpy as np
 import pytest
 
 from scenekit import load_scene
+from scenekit.scene import SceneWarning
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh
 from scenekit.navmesh.heightfield import (
     drop_small_islands,
@@ -356,7 +358,9 @@ FLAT = ("simple_room.glb",)
 def real_meshes(shared_scenes):
     found = sorted(p.name for p in shared_scenes.iterdir() if p.suffix != ".md")
     assert found == sorted(REAL)
-    return {name: build_navmesh(load_scene(shared_scenes / name), settings) for name, settings in REAL.items()}
+    with warnings.catch_warnings():  # van-gogh-room's up axis is a close call (tests/scenekit/test_scene.py)
+        warnings.simplefilter("ignore", SceneWarning)
+        return {name: build_navmesh(load_scene(shared_scenes / name), settings) for name, settings in REAL.items()}
 
 
 @pytest.mark.parametrize("name", sorted(REAL))
