@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from scenekit.navmesh.mesh import NavMeshError, NavMeshSettings
+from scenekit.scene import SUPPORTED_SUFFIXES
 
 
 def _settings(args) -> NavMeshSettings:
@@ -32,9 +33,26 @@ def _add_agent_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--agent-height", type=float, default=None, help="meters (default 0.8, LoCoBot)")
 
 
+def _check_out_folder(option: str, path: str | None) -> None:
+    """An output folder option must not name an existing file (checked before any work)."""
+    if path is not None and Path(path).exists() and not Path(path).is_dir():
+        raise ValueError(f"{option} {path}: is a file, expected a folder")
+
+
+def _check_out_file(option: str, path: str) -> None:
+    """An output file option must not name a folder, nor lie under an existing file."""
+    out = Path(path)
+    if out.is_dir():
+        raise ValueError(f"{option} {path}: is a folder, expected a file name")
+    parent = next((p for p in out.parents if p.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise ValueError(f"{option} {path}: {parent} is a file, not a folder")
+
+
 def cmd_build_navmesh(args) -> int:
     from scenekit.navmesh.cache import build_navmeshes
 
+    _check_out_folder("--out", args.out)
     results = build_navmeshes(
         args.scans,
         settings=_settings(args),
@@ -46,7 +64,7 @@ def cmd_build_navmesh(args) -> int:
     )
     if not results:
         print(
-            f"scenekit: no mesh files ({', '.join(('.glb', '.gltf', '.obj', '.ply', '.stl'))}) under {args.scans}",
+            f"scenekit: error: {args.scans}: no mesh files ({', '.join(SUPPORTED_SUFFIXES)}) under it",
             file=sys.stderr,
         )
         return 1
@@ -122,6 +140,9 @@ def cmd_topdown(args) -> int:
 def cmd_generate(args) -> int:
     from scenekit.procgen.generator import generate_dataset
 
+    if args.count < 1:
+        raise ValueError(f"--count must be an int >= 1, got {args.count}")
+    _check_out_folder("--out", args.out)
     paths = generate_dataset(args.style, args.count, args.seed, args.out, progress=not args.quiet)
     print(f"wrote {len(paths)} scenes to {args.out}")
     return 0
@@ -138,6 +159,8 @@ def cmd_episodes(args) -> int:
 
     if args.per_scene < 1:
         raise ValueError(f"--per-scene must be an int >= 1, got {args.per_scene}")
+    _check_out_file("--out", args.out)
+    _check_out_folder("--navmesh-dir", args.navmesh_dir)
     root = Path(args.scenes)
     found, unreadable = scan_meshes(root)
     if not found and not unreadable:

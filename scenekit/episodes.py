@@ -24,6 +24,7 @@ from __future__ import annotations
 import gzip
 import json
 import math
+import os
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -204,16 +205,25 @@ def episodes_to_dict(episodes: list[PointNavEpisode]) -> dict:
 
 
 def save_episodes(episodes: list[PointNavEpisode], path: str | Path) -> Path:
-    """Write ``episodes`` as a Habitat PointNav ``.json.gz`` (or plain ``.json``) file."""
+    """Write ``episodes`` as a Habitat PointNav ``.json.gz`` (or plain ``.json``) file.
+
+    The file is written as ``.NAME.PID.tmp`` beside ``path`` and renamed into place, so a
+    failed or killed write leaves the old file (or none), never a truncated one.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(episodes_to_dict(episodes))
-    if path.name.endswith(".gz"):
-        # mtime=0 keeps the bytes identical for identical episodes
-        with open(path, "wb") as raw, gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) as f:
-            f.write(text.encode())
-    else:
-        path.write_text(text)
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        if path.name.endswith(".gz"):
+            # mtime=0 keeps the bytes identical for identical episodes
+            with open(temporary, "wb") as raw, gzip.GzipFile(filename="", fileobj=raw, mode="wb", mtime=0) as f:
+                f.write(text.encode())
+        else:
+            temporary.write_text(text)
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
     return path
 
 

@@ -188,3 +188,17 @@ def test_a_bad_episode_value_names_the_file_the_episode_and_the_problem(tmp_path
     path.write_text(json.dumps({"episodes": [_raw_episode(episode_id="1"), _raw_episode(**change)]}))
     with pytest.raises(EpisodeError, match=rf"bad.json: episode #1 \(id 4\): {problem}"):
         load_episodes(path)
+
+
+def test_a_failed_save_leaves_the_old_file_whole_and_no_temporary(tmp_path, monkeypatch):
+    path = save_episodes([_episode(0)], tmp_path / "eps.json.gz")
+    old = path.read_bytes()
+
+    def disk_full(self, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(gzip.GzipFile, "write", disk_full)
+    with pytest.raises(OSError, match="No space left"):
+        save_episodes([_episode(i) for i in range(50)], path)
+    assert path.read_bytes() == old
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["eps.json.gz"]
