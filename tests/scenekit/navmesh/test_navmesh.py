@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from scenekit import load_scene
-from scenekit.scene import SceneWarning
 from scenekit.navmesh import Island, NavMesh, NavMeshError, NavMeshSettings, build_navmesh
 from scenekit.navmesh.heightfield import (
     drop_small_islands,
@@ -19,6 +18,7 @@ from scenekit.navmesh.heightfield import (
     link_neighbors,
     rasterize_triangles,
 )
+from scenekit.scene import SceneWarning
 from tests.meshes import box, quad, scene_of, two_storey
 
 SETTINGS = NavMeshSettings()
