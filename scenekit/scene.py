@@ -541,10 +541,56 @@ def choose_scale(survey: Survey, label: str) -> tuple[float, dict]:
     )
 
 
+#: The glTF extension of Draco-compressed meshes; trimesh decodes it through DracoPy.
+DRACO_EXTENSION = "KHR_draco_mesh_compression"
+
+
+def gltf_extensions(path: str | Path) -> set[str]:
+    """Extensions a .glb/.gltf file uses (``extensionsUsed``, ``extensionsRequired`` and those of
+    its mesh primitives); empty for other formats or a header that cannot be read."""
+    import json
+    import struct
+
+    path = Path(path)
+    try:
+        if path.suffix.lower() == ".glb":
+            with open(path, "rb") as f:
+                head = f.read(20)
+                if len(head) < 20 or head[:4] != b"glTF" or head[16:20] != b"JSON":
+                    return set()
+                header = json.loads(f.read(struct.unpack("<I", head[12:16])[0]))
+        elif path.suffix.lower() == ".gltf":
+            header = json.loads(path.read_text(encoding="utf-8"))
+        else:
+            return set()
+        names = set(header.get("extensionsUsed", [])) | set(header.get("extensionsRequired", []))
+        for mesh in header.get("meshes", []):
+            for primitive in mesh.get("primitives", []):
+                names |= set(primitive.get("extensions", {}))
+        return {str(n) for n in names}
+    except (OSError, ValueError, TypeError, AttributeError, struct.error):
+        return set()  # not a readable glTF header: trimesh reports the file as corrupt
+
+
+def _require_decoders(path: Path) -> set[str]:
+    """The file's glTF extensions; raises when it is Draco-compressed and DracoPy is missing."""
+    extensions = gltf_extensions(path)
+    if DRACO_EXTENSION in extensions:
+        try:
+            import DracoPy  # noqa: F401
+        except ImportError:
+            raise SceneError(
+                f"{path}: the meshes are Draco-compressed ({DRACO_EXTENSION}); decoding them needs "
+                f"DracoPy: pip install dynnav[draco] (or pip install DracoPy)"
+            ) from None
+    return extensions
+
+
 def _read_flat(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """All triangle geometry of a file, node transforms applied, in file units."""
     import trimesh
 
+    extensions = _require_decoders(path)
     try:
         loaded = trimesh.load(str(path), force="scene", process=False)
     except Exception as exc:  # trimesh raises many types for corrupt files
@@ -561,8 +607,14 @@ def _read_flat(path: Path) -> tuple[np.ndarray, np.ndarray]:
         faces.append(np.asarray(geometry.faces, dtype=np.int64) + offset)
         offset += len(v)
     if not faces:
-        raise SceneError(f"{path}: the file has no triangles")
-    return np.concatenate(verts), np.concatenate(faces)
+        used = f" (it uses glTF extensions {', '.join(sorted(extensions))}; one may be undecoded)" if extensions else ""
+        raise SceneError(f"{path}: the file has no triangles{used}")
+    vertices = np.concatenate(verts)
+    if extensions and not np.any(vertices):
+        raise SceneError(
+            f"{path}: every vertex is at the origin: an extension was not decoded ({', '.join(sorted(extensions))})"
+        )
+    return vertices, np.concatenate(faces)
 
 
 def _check_arrays(vertices: np.ndarray, faces: np.ndarray, label: str) -> None:

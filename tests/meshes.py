@@ -90,3 +90,44 @@ def write_parts(path, parts, up: str = "z", scale: float = 1.0) -> str:
         v = v @ Z_TO_Y.T
     trimesh.Trimesh(v, f, process=False).export(path)
     return str(path)
+
+
+def write_draco_stub(path) -> str:
+    """A minimal .glb whose one triangle primitive is declared Draco-compressed
+    (``KHR_draco_mesh_compression``) over a buffer of junk bytes: what a loader without a Draco
+    decoder sees of a Draco file. Returns the path as a string."""
+    import json
+    import struct
+
+    blob = b"\x00" * 16
+    header = {
+        "asset": {"version": "2.0"},
+        "extensionsUsed": ["KHR_draco_mesh_compression"],
+        "extensionsRequired": ["KHR_draco_mesh_compression"],
+        "buffers": [{"byteLength": len(blob)}],
+        "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(blob)}],
+        "accessors": [
+            {"componentType": 5126, "count": 3, "type": "VEC3", "min": [0, 0, 0], "max": [1, 1, 0]},
+            {"componentType": 5125, "count": 3, "type": "SCALAR"},
+        ],
+        "meshes": [
+            {
+                "primitives": [
+                    {
+                        "attributes": {"POSITION": 0},
+                        "indices": 1,
+                        "extensions": {"KHR_draco_mesh_compression": {"bufferView": 0, "attributes": {"POSITION": 0}}},
+                    }
+                ]
+            }
+        ],
+        "nodes": [{"mesh": 0}],
+        "scenes": [{"nodes": [0]}],
+        "scene": 0,
+    }
+    text = json.dumps(header).encode()
+    text += b" " * (-len(text) % 4)
+    body = struct.pack("<I4s", len(text), b"JSON") + text + struct.pack("<I4s", len(blob), b"BIN\x00") + blob
+    with open(path, "wb") as f:
+        f.write(struct.pack("<4sII", b"glTF", 2, 12 + len(body)) + body)
+    return str(path)

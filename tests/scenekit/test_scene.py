@@ -1,13 +1,15 @@
 """scenekit.load_scene: formats, up axis, units, cleaning and bad input."""
 
+import importlib.util
+import sys
 import warnings
 
 import numpy as np
 import pytest
 import trimesh
 
-from scenekit.scene import Scene, SceneError, SceneWarning, load_scene
-from tests.meshes import box, closed_room, quad, write_parts
+from scenekit.scene import Scene, SceneError, SceneWarning, gltf_extensions, load_scene
+from tests.meshes import box, closed_room, quad, scene_of, write_draco_stub, write_parts
 
 # (file, up axis chosen, (min, max) of the z-up bounds in meters, roughly)
 REAL_SCENES = [
@@ -213,3 +215,28 @@ def test_bad_options(shared_scenes):
         load_scene(shared_scenes / "simple_room.glb", up="x")
     with pytest.raises(SceneError, match="scale must be a positive"):
         load_scene(shared_scenes / "simple_room.glb", scale=-1.0)
+
+
+# ---------------------------------------------------------------------------- Draco
+def test_draco_glb_without_dracopy_names_the_file_and_the_extra(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "DracoPy", None)  # as if DracoPy were not installed
+    path = write_draco_stub(tmp_path / "compressed.glb")
+    with pytest.raises(SceneError, match=r"compressed.glb: .*Draco-compressed.*pip install dynnav\[draco\]"):
+        load_scene(path)
+
+
+def test_draco_glb_loads_when_dracopy_is_installed(tmp_path):
+    """A real Draco file (encoded by DracoPy through trimesh) loads like the plain one; where the
+    ``draco`` extra is not installed the same file is refused naming the extra."""
+    parts = closed_room(5.0, 4.0, height=2.0)
+    plain = load_scene(write_parts(tmp_path / "plain.glb", parts))
+    if importlib.util.find_spec("DracoPy") is None:
+        with pytest.raises(SceneError, match=r"dynnav\[draco\]"):
+            load_scene(write_draco_stub(tmp_path / "room.glb"))
+        return
+    path = tmp_path / "room.glb"
+    path.write_bytes(scene_of(*parts).to_trimesh().export(file_type="glb", extension_draco=True))
+    assert "KHR_draco_mesh_compression" in gltf_extensions(path)
+    scene = load_scene(path)
+    assert scene.triangle_count == plain.triangle_count and scene.up_axis == plain.up_axis == "z"
+    np.testing.assert_allclose(scene.bounds, plain.bounds, atol=1e-3)  # Draco quantizes positions
