@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+import warnings
 from pathlib import Path
 
 from policies.config import PRESETS
@@ -327,11 +328,29 @@ def _print_summary(summary: dict, out_dir: str, quiet: bool) -> None:
     print(f"wrote {Path(out_dir) / 'metrics.json'}")
 
 
+def _one_line_warning(message, category, filename, lineno, line=None) -> str:
+    """dynnav's warnings as one line ``policies: warning: ...`` (others as Python shows them)."""
+    root = Path(__file__).resolve().parents[1]
+    if any(Path(filename).resolve().is_relative_to(root / name) for name in PROJECT_PACKAGES):
+        return f"policies: warning: {message}\n"
+    return _PYTHON_FORMAT_WARNING(message, category, filename, lineno, line)
+
+
+_PYTHON_FORMAT_WARNING = warnings.formatwarning
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``policies`` console script and ``python -m policies``."""
+    warnings.formatwarning = _one_line_warning
+    try:
+        return _run(sys.argv[1:] if argv is None else list(argv))
+    finally:
+        warnings.formatwarning = _PYTHON_FORMAT_WARNING
+
+
+def _run(argv: list[str]) -> int:
     commands = {"train": cmd_train, "eval": cmd_eval, "select": cmd_select, "export": cmd_export}
     try:
-        argv = sys.argv[1:] if argv is None else list(argv)
         args = build_parser().parse_args(argv)
         args.argv = argv
         return commands[args.command](args)

@@ -1,8 +1,10 @@
 """An evaluation as asked for: :class:`EvalRequest`, checked before anything heavy starts.
 
 :meth:`EvalRequest.from_args` turns ``policies eval`` / ``policies select`` arguments into a request
-(run folder, checkpoint, task, scenes, split, episodes file: light work only); a bad one raises
-:class:`policies.errors.UsageError`. :func:`pick_checkpoint` resolves ``--checkpoint``.
+(run folder, checkpoint, task, scenes, split, episodes file; no scene, episode or environment is
+made, the checkpoints are loaded once to check them); a bad one raises
+:class:`policies.errors.UsageError`. :func:`pick_checkpoint` resolves ``--checkpoint``; a corrupt
+checkpoint or ``selected.json`` is refused here, naming the file (:func:`check_checkpoint`, :func:`read_selected`).
 """
 
 from __future__ import annotations
@@ -16,9 +18,9 @@ from policies.envs.scenes import resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError, UsageError
 from policies.evaluate.episodes import BASELINES
-from policies.train.checkpoints import CHECKPOINT_NAME, latest_checkpoint
+from policies.train.checkpoints import CHECKPOINT_NAME, checkpoints, latest_checkpoint
 
-__all__ = ["EvalRequest", "pick_checkpoint", "resolve_run"]
+__all__ = ["EvalRequest", "check_checkpoint", "pick_checkpoint", "read_selected", "resolve_run"]
 
 
 def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
@@ -35,6 +37,9 @@ def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
     """
     target = Path(target)
     if target.is_file():
+        named = CHECKPOINT_NAME.fullmatch(target.stem) and target.suffix == ".pt"
+        if not named or target.parent.name != "checkpoints":
+            raise UsageError(f"{target}: expected a run folder or a checkpoint file RUN/checkpoints/model_XXXX.pt")
         run_dir, chosen = target.parent.parent, target
     elif target.is_dir():
         run_dir, chosen = target, None
@@ -104,11 +109,14 @@ class EvalRequest:
             raise UsageError(f"--depth-size {depth}: the run was trained on {run.depth_size} px frames")
         if args.episodes_file is not None and not Path(args.episodes_file).is_file():
             raise UsageError(f"--episodes-file {args.episodes_file}: no such file")
+        if run is not None:  # the last check (torch), before any scene or episode: a corrupt one is named
+            for path in checkpoints(run_dir) if select else [checkpoint]:
+                check_checkpoint(path, run)
         note = ""
         selected = None if run_dir is None else run_dir / "selected.json"
         picked = args.target is not None and Path(args.target).is_dir() and not select
         if picked and selected.is_file() and args.checkpoint in ("auto", "selected"):
-            chosen_on = json.loads(selected.read_text())["split"]
+            chosen_on = read_selected(run_dir)["split"]
             note = f"using {checkpoint.name}, selected on {chosen_on} (selected.json)"
             if chosen_on == split:
                 note += f"; evaluating on the selection split {split} overstates it (the paper reports val2)"
@@ -146,13 +154,46 @@ class EvalRequest:
         )
 
 
+def check_checkpoint(path: str | Path, run: RunConfig) -> None:
+    """Raise :class:`~policies.errors.CheckpointError` naming ``path`` when it is corrupt or does not fit
+    ``run``'s model (it is loaded: torch, a network; no scene, no environment)."""
+    import dataclasses
+
+    from policies.models.export import load_checkpoint_model
+
+    load_checkpoint_model(path, dataclasses.asdict(run.train.model), run.augment, run.depth_size)
+
+
+def read_selected(run_dir: str | Path) -> dict:
+    """``RUN/selected.json`` (written by ``policies select``): at least ``checkpoint`` and ``split``.
+
+    Raises
+    ------
+    UsageError
+        The file is no JSON object with those strings, or its checkpoint is not in the run.
+    """
+    path = Path(run_dir) / "selected.json"
+    try:
+        selected = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise UsageError(f"{path}: cannot read it ({error}); run 'policies select' again") from None
+    if not isinstance(selected, dict) or not all(isinstance(selected.get(k), str) for k in ("checkpoint", "split")):
+        raise UsageError(f"{path}: expected a JSON object with 'checkpoint' and 'split' (policies select writes it)")
+    chosen = Path(run_dir) / selected["checkpoint"]
+    if not CHECKPOINT_NAME.fullmatch(chosen.stem) or chosen.parent != Path(run_dir) / "checkpoints":
+        raise UsageError(f"{path}: 'checkpoint' {selected['checkpoint']!r} is not checkpoints/model_XXXX.pt")
+    if not chosen.is_file():
+        raise UsageError(f"{path} names {selected['checkpoint']}, which is missing; run 'policies select' again")
+    return selected
+
+
 def pick_checkpoint(run_dir: str | Path, choice: str = "auto") -> Path:
     """The checkpoint ``choice`` names in a run: "auto" (``selected.json``, else the newest),
     "latest", "selected" or a name ``model_XXXX``."""
     run_dir = Path(run_dir)
     selected = run_dir / "selected.json"
     if choice in ("auto", "selected") and selected.is_file():
-        return run_dir / json.loads(selected.read_text())["checkpoint"]
+        return run_dir / read_selected(run_dir)["checkpoint"]
     if choice == "selected":
         raise UsageError(f"{run_dir}: no selected.json; run 'policies select {run_dir} --on val1' first")
     if choice in ("auto", "latest"):

@@ -155,12 +155,18 @@ def load_checkpoint_model(
 
     from augment import parse_stack
     from policies.config import OBS_GROUPS, ModelConfig
+    from policies.errors import CheckpointError
+    from policies.train.checkpoints import read_checkpoint
 
-    saved = torch.load(checkpoint, map_location="cpu", weights_only=True)
+    saved = read_checkpoint(checkpoint)  # CheckpointError naming a corrupt file
     image = parse_stack(augment, total_steps=1).image
     obs = TensorDict({"depth": torch.zeros(1, 1, depth_size, depth_size), "state": torch.zeros(1, 5)}, batch_size=[1])
     groups = {"actor": list(OBS_GROUPS), "critic": list(OBS_GROUPS)}
     kwargs = ModelConfig(**model).model_kwargs()
     network = DepthLSTMModel(obs, groups, "actor", 2, **kwargs, image_augment=image if image.operators else None)
-    network.load_state_dict(saved["actor_state_dict"])
+    try:
+        network.load_state_dict(saved["actor_state_dict"])
+    except (RuntimeError, KeyError, ValueError) as error:
+        first = str(error).splitlines()[0]
+        raise CheckpointError(f"{checkpoint}: checkpoint does not fit the run's model ({first})") from None
     return network.eval()

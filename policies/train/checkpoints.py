@@ -1,24 +1,39 @@
-"""Checkpoint files of a run folder, and whether a run may start or resume there (light: no torch import).
+"""Checkpoint files of a run folder, whether a run may start or resume there, and reading one.
 
 ``OUT/checkpoints/model_XXXX.pt``, XXXX = completed PPO updates, written atomically by
-:meth:`policies.train.loop.NavRunner.save`.
+:meth:`policies.train.loop.NavRunner.save`. :func:`read_checkpoint` is the one place a checkpoint
+file is read (torch imported there only): a corrupt or foreign file raises
+:class:`policies.errors.CheckpointError` naming it. A resumed run skips corrupt checkpoints
+(:func:`resume_checkpoint`) and keeps them under another name (:func:`set_aside_after`).
 """
 
 from __future__ import annotations
 
 import os
+import pickle
 import re
+import warnings
 from pathlib import Path
 
-from policies.errors import ConfigError
+from policies.errors import CheckpointError, ConfigError
 
 __all__ = [
+    "CHECKPOINT_KEYS",
     "CHECKPOINT_NAME",
     "checkpoint_path",
+    "checkpoints",
     "latest_checkpoint",
+    "read_checkpoint",
     "remove_stale_temporaries",
     "resume_checkpoint",
+    "set_aside_after",
 ]
+
+CHECKPOINT_KEYS = ("actor_state_dict", "critic_state_dict", "optimizer_state_dict", "iter")
+"""Entries every training checkpoint holds (rsl-rl's ``OnPolicyRunner.save``, plus ``infos``)."""
+
+SET_ASIDE_SUFFIX = ".corrupt"
+"""Appended to a corrupt checkpoint's name when a resumed run would otherwise overwrite it."""
 
 CHECKPOINT_NAME = re.compile(r"model_(\d+)")
 """Checkpoint file stems: ``model_XXXX`` (XXXX = completed updates)."""
@@ -32,31 +47,115 @@ def checkpoint_path(out_dir: str | Path, iteration: int) -> Path:
     return Path(out_dir) / "checkpoints" / f"model_{iteration:04d}.pt"
 
 
-def latest_checkpoint(out_dir: str | Path) -> Path | None:
-    """The checkpoint with the most updates in ``OUT/checkpoints``, or None."""
+def checkpoints(out_dir: str | Path) -> list[Path]:
+    """The checkpoints ``model_XXXX.pt`` in ``OUT/checkpoints``, fewest updates first."""
     found = [
         (int(m.group(1)), p)
         for p in (Path(out_dir) / "checkpoints").glob("model_*.pt")
         if (m := CHECKPOINT_NAME.fullmatch(p.stem)) and p.suffix == ".pt"
     ]
-    return max(found)[1] if found else None
+    return [path for _, path in sorted(found)]
+
+
+def latest_checkpoint(out_dir: str | Path) -> Path | None:
+    """The checkpoint with the most updates in ``OUT/checkpoints``, or None."""
+    found = checkpoints(out_dir)
+    return found[-1] if found else None
+
+
+def read_checkpoint(path: str | Path, map_location: str | object = "cpu") -> dict:
+    """The content of a training checkpoint file (tensors and plain data only: no code is unpickled).
+
+    Raises
+    ------
+    CheckpointError
+        The file cannot be read, is corrupt (truncated, random bytes) or is a torch file that is no
+        training checkpoint (no :data:`CHECKPOINT_KEYS`); the message names the file.
+    """
+    import torch
+
+    try:
+        saved = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as error:  # noqa: BLE001 - any failure to decode these bytes means a corrupt file
+        raise CheckpointError(f"{path}: corrupt or unreadable checkpoint ({_unreadable_reason(path, error)})") from None
+    missing = [key for key in CHECKPOINT_KEYS if not isinstance(saved, dict) or key not in saved]
+    if missing:
+        held = f"a dict without {', '.join(missing)}" if isinstance(saved, dict) else f"a {type(saved).__name__}"
+        raise CheckpointError(f"{path}: corrupt or unreadable checkpoint (a torch file holding {held})")
+    return saved
+
+
+def _unreadable_reason(path: str | Path, error: Exception) -> str:
+    """A few words on why ``torch.load`` failed on ``path``."""
+    if isinstance(error, OSError):
+        return error.strerror or str(error)
+    if isinstance(error, EOFError):
+        return "the file is empty or ends early"
+    if "zip archive" in str(error):
+        return "truncated, or not a torch file"
+    if isinstance(error, pickle.UnpicklingError):
+        return "not a torch file of tensors"
+    return f"{type(error).__name__}: {str(error).splitlines()[0][:120] if str(error) else 'no details'}"
 
 
 def resume_checkpoint(out_dir: str | Path, resume: bool) -> Path | None:
-    """The checkpoint a run in ``out_dir`` starts from: the newest with ``resume``, else None.
+    """The checkpoint a run in ``out_dir`` starts from: the newest readable one with ``resume``, else None.
+
+    A newer checkpoint that :func:`read_checkpoint` refuses is skipped with a warning naming it (the
+    file is kept: :func:`set_aside_after`).
 
     Raises
     ------
     ConfigError
         ``out_dir`` already holds checkpoints and ``resume`` is False (a run is never overwritten).
+    CheckpointError
+        ``resume`` and every checkpoint is corrupt.
     """
-    latest = latest_checkpoint(out_dir)
-    if latest is not None and not resume:
+    found = checkpoints(out_dir)
+    if found and not resume:
         raise ConfigError(
-            f"{out_dir} already holds checkpoints (newest {latest.name}); "
+            f"{out_dir} already holds checkpoints (newest {found[-1].name}); "
             "add --resume to continue it or pick another --out"
         )
-    return latest
+    problems = []
+    for path in reversed(found):
+        try:
+            read_checkpoint(path)
+        except CheckpointError as error:
+            problems.append(str(error))
+            continue
+        for problem in problems:
+            warnings.warn(
+                f"--resume: skipping {problem}; resuming from {path.name} (the corrupt file is kept, "
+                f"renamed *.pt{SET_ASIDE_SUFFIX})",
+                stacklevel=1,  # one place: the checks before the run and the run itself warn once
+            )
+        return path
+    if problems:
+        raise CheckpointError(
+            f"--resume: no readable checkpoint in {Path(out_dir) / 'checkpoints'}: {'; '.join(problems)}; "
+            "move them away to train this run folder afresh"
+        )
+    return None
+
+
+def set_aside_after(out_dir: str | Path, start: Path) -> list[Path]:
+    """Rename the checkpoints newer than ``start`` (the corrupt ones :func:`resume_checkpoint` skipped)
+    to ``model_XXXX.pt.corrupt`` (numbered when taken), so that the resumed run does not overwrite them.
+
+    Returns the new names.
+    """
+    first = int(CHECKPOINT_NAME.fullmatch(Path(start).stem).group(1))
+    kept = []
+    for path in checkpoints(out_dir):
+        if int(CHECKPOINT_NAME.fullmatch(path.stem).group(1)) > first:
+            target, number = path.with_name(path.name + SET_ASIDE_SUFFIX), 1
+            while target.exists():
+                number += 1
+                target = path.with_name(f"{path.name}{SET_ASIDE_SUFFIX}{number}")
+            os.replace(path, target)
+            kept.append(target)
+    return kept
 
 
 def _process_alive(pid: int) -> bool:

@@ -22,9 +22,10 @@ from rsl_rl.env import VecEnv
 from rsl_rl.runners import OnPolicyRunner
 
 from policies.config import TrainConfig
-from policies.errors import ConfigError
+from policies.errors import CheckpointError, ConfigError
 from policies.models import ImageAugment, export_policy
 from policies.train.augmentation import AugmentedObservations
+from policies.train.checkpoints import read_checkpoint
 from policies.train.distributed import Distributed
 from policies.train.ppo import check_finite, check_observations
 from policies.train.wrapper import VecEnvWrapper
@@ -178,11 +179,22 @@ class NavRunner(OnPolicyRunner):
     def load(
         self, path: str, load_cfg: dict | None = None, strict: bool = True, map_location: str | None = None
     ) -> dict:
-        """Load a checkpoint (``map_location`` defaults to this runner's device)."""
+        """Load a checkpoint (``map_location`` defaults to this runner's device), as rsl-rl's ``load``
+        but through :func:`~policies.train.checkpoints.read_checkpoint` (tensors only, corrupt files named).
+
+        Raises
+        ------
+        CheckpointError
+            The file is corrupt or unreadable, or holds another model's weights ("does not fit").
+        """
+        loaded = read_checkpoint(path, map_location or self.device)
         try:
-            return super().load(path, load_cfg, strict, map_location or self.device)
-        except (RuntimeError, KeyError) as error:
-            raise ConfigError(f"{path}: checkpoint does not fit this model / config: {error}") from None
+            load_iteration = self.alg.load(loaded, load_cfg, strict)
+        except (RuntimeError, KeyError, ValueError) as error:
+            raise CheckpointError(f"{path}: checkpoint does not fit this model / config: {error}") from None
+        if load_iteration:
+            self.current_learning_iteration = loaded["iter"]
+        return loaded.get("infos")
 
     def export_policy_to_jit(self, path: str, filename: str = "policy.pt") -> None:
         """Save the deterministic policy (encoder included) as TorchScript: :func:`policies.models.export_policy`."""

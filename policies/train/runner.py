@@ -31,7 +31,13 @@ from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from policies.models import ImageAugment
 from policies.train.callbacks import PedestrianCurriculum, ProgressBar, ProgressLog, TimeLimit, TimeLimitReached
-from policies.train.checkpoints import checkpoint_path, latest_checkpoint, remove_stale_temporaries, resume_checkpoint
+from policies.train.checkpoints import (
+    checkpoint_path,
+    latest_checkpoint,
+    remove_stale_temporaries,
+    resume_checkpoint,
+    set_aside_after,
+)
 from policies.train.distributed import Distributed
 from policies.train.loop import IterationCallback, NavRunner, PhaseThreads, build_runner
 from scenekit.seeding import augment_seed, derive_seed, environment_seed
@@ -51,11 +57,12 @@ def train(
 ) -> NavRunner:
     """Train until ``cfg.total_steps``; checkpoints every ``cfg.checkpoint_every`` updates and at the end.
 
-    ``resume=True`` continues from the newest checkpoint in ``cfg.out_dir`` (from scratch if there
-    is none); without it an ``out_dir`` that already holds checkpoints raises :class:`ConfigError`
-    (:func:`resume_checkpoint`). ``config.yaml`` is the whole ``run`` config with ``resolved`` when
-    ``run`` is given, else ``cfg`` alone. After every update each callback's ``on_iteration(stats)``
-    runs (this process's statistics), and ``close()`` at the end. Under torchrun every process calls
+    ``resume=True`` continues from the newest readable checkpoint in ``cfg.out_dir`` (from scratch if
+    there is none; newer corrupt ones are kept as ``model_XXXX.pt.corrupt``); without it an
+    ``out_dir`` that already holds checkpoints raises :class:`ConfigError` (:func:`resume_checkpoint`).
+    ``config.yaml`` is the whole ``run`` config with ``resolved`` when ``run`` is given, else ``cfg``
+    alone. After every update each callback's ``on_iteration(stats)`` runs (this process's
+    statistics), and ``close()`` at the end. Under torchrun every process calls
     this (``dist``, default read from the environment); rank 0 writes the files.
     """
     dist = Distributed.from_env() if dist is None else dist
@@ -72,6 +79,8 @@ def train(
     if writer:
         out.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(out)  # a checkpoint a killed run was writing
+        if start is not None:
+            set_aside_after(out, start)  # corrupt newer checkpoints: kept, not overwritten by this run
         if run is not None:
             run.write_yaml(out / "config.yaml", resolved or {})
         else:

@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import torch
 import yaml
@@ -15,7 +16,7 @@ from rsl_rl.utils import resolve_callable
 from augment import Crop, Cutout
 from policies.config import ModelConfig, PPOConfig, TrainConfig
 from policies.envs.fake import FakeNavVecEnv
-from policies.errors import ConfigError
+from policies.errors import CheckpointError, ConfigError
 from policies.train import (
     IterationStats,
     NavRunner,
@@ -27,6 +28,7 @@ from policies.train import (
     train,
 )
 from policies.train.augmentation import AugmentedObservations
+from policies.train.checkpoints import read_checkpoint
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 SIZE = 40
@@ -328,6 +330,65 @@ def test_a_checkpoint_of_another_model_size_fails_with_config_error(tmp_path):
     bigger = tiny_config(tmp_path, updates=2, model={**TINY_MODEL, "rnn_hidden_dim": 32})
     with pytest.raises(ConfigError, match="model_0001.pt: checkpoint does not fit"):
         train(tiny_env(bigger), bigger, resume=True)
+
+
+def corrupt(path, kind):
+    """Spoil checkpoint ``path`` the ways a disk, a copy or a user does; returns the bytes left there."""
+    if kind == "truncated":
+        path.write_bytes(path.read_bytes()[:3000])
+    elif kind == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(5000))
+    elif kind == "empty":
+        path.write_bytes(b"")
+    else:  # a torch file, but of a tensor, not of a training run
+        torch.save({"weights": torch.zeros(3)}, path)
+    return path.read_bytes()
+
+
+CORRUPTIONS = ["truncated", "random bytes", "empty", "another torch file"]
+
+
+@pytest.mark.parametrize("kind", CORRUPTIONS)
+def test_reading_a_corrupt_checkpoint_says_corrupt_and_names_the_file(tmp_path, kind):
+    cfg = tiny_config(tmp_path, updates=1)
+    train(tiny_env(cfg), cfg)
+    path = checkpoint_path(cfg.out_dir, 1)
+    corrupt(path, kind)
+    with pytest.raises(CheckpointError, match=f"{path}: corrupt or unreadable checkpoint") as raised:
+        read_checkpoint(path)
+    assert "does not fit" not in str(raised.value) and "\n" not in str(raised.value)
+    runner = build_runner(tiny_env(cfg), cfg)
+    with pytest.raises(CheckpointError, match=f"{path}: corrupt or unreadable checkpoint"):
+        runner.load(str(path))
+
+
+@pytest.mark.parametrize("kind", CORRUPTIONS)
+def test_resume_skips_a_corrupt_newest_checkpoint_with_a_warning_and_keeps_the_file(tmp_path, kind):
+    cfg = tiny_config(tmp_path, updates=2, checkpoint_every=1)
+    train(tiny_env(cfg), cfg)
+    newest = checkpoint_path(cfg.out_dir, 2)
+    spoiled = corrupt(newest, kind)
+    longer = tiny_config(tmp_path, updates=3, checkpoint_every=1)
+    recorder = Recorder()
+    with pytest.warns(UserWarning, match=r"skipping .*model_0002\.pt: corrupt.*resuming from model_0001\.pt"):
+        train(tiny_env(longer), longer, callbacks=[recorder], resume=True)
+    assert [s.iteration for s in recorder.stats] == [2, 3]  # from model_0001
+    kept = newest.with_name("model_0002.pt.corrupt")
+    assert kept.read_bytes() == spoiled  # never deleted nor overwritten
+    names = sorted(p.name for p in newest.parent.iterdir())
+    assert names == ["model_0001.pt", "model_0002.pt", "model_0002.pt.corrupt", "model_0003.pt"]
+    assert read_checkpoint(newest)["iter"] == 2
+
+
+def test_resume_with_only_corrupt_checkpoints_fails_naming_them_and_changes_nothing(tmp_path):
+    cfg = tiny_config(tmp_path, updates=1)
+    train(tiny_env(cfg), cfg)
+    path = checkpoint_path(cfg.out_dir, 1)
+    spoiled = corrupt(path, "truncated")
+    longer = tiny_config(tmp_path, updates=2)
+    with pytest.raises(CheckpointError, match=f"no readable checkpoint in .*checkpoints: {path}: corrupt"):
+        train(tiny_env(longer), longer, resume=True)
+    assert path.read_bytes() == spoiled and sorted(p.name for p in path.parent.iterdir()) == ["model_0001.pt"]
 
 
 # ----- finite checks -----

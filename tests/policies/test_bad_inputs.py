@@ -1,0 +1,201 @@
+"""Hostile input to the ``policies`` commands: each case exits non-zero with one line naming the file or
+option and the problem (no traceback), before any heavy work, and leaves every file as it was.
+
+One parametrized corpus over ``policies train``, ``eval``, ``select`` and ``export``: corrupt and foreign
+checkpoints, run folders and configs that are not what they claim, ``--out`` paths that cannot be
+folders or files, and numeric options out of range. Each case runs on a fresh copy of a tiny run folder
+(two PPO updates on the fake env, ``tests/policies/tiny_runs.py``).
+"""
+
+from __future__ import annotations
+
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pytest
+import torch
+
+import policies.envs.scenes
+import policies.evaluate.run
+import policies.train.runner
+from policies.cli import _one_line_warning, main
+from tests.policies.tiny_runs import train_tiny_run
+
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
+
+
+@dataclass(frozen=True)
+class Case:
+    """``policies ARGV`` (``{run}``: a fresh copy of the tiny run, ``{tmp}``: the test's folder) after
+    ``spoil(run, tmp)``; every string of ``message`` must be in the one error line."""
+
+    name: str
+    argv: list[str]
+    message: list[str]
+    spoil: Callable[[Path, Path], None] | None = None
+    exit_status: int = 2
+
+
+# ----- ways to spoil a run folder -----
+def truncate(name: str):
+    def spoil(run: Path, tmp: Path) -> None:
+        path = run / "checkpoints" / name
+        path.write_bytes(path.read_bytes()[:3000])
+
+    return spoil
+
+
+def random_bytes(name: str):
+    def spoil(run: Path, tmp: Path) -> None:
+        (run / "checkpoints" / name).write_bytes(np.random.default_rng(0).bytes(4000))
+
+    return spoil
+
+
+def tensor_file(name: str):
+    def spoil(run: Path, tmp: Path) -> None:
+        torch.save(torch.zeros(3), run / "checkpoints" / name)
+
+    return spoil
+
+
+def every_checkpoint(spoil_one):
+    def spoil(run: Path, tmp: Path) -> None:
+        for path in (run / "checkpoints").glob("model_*.pt"):
+            spoil_one(path.name)(run, tmp)
+
+    return spoil
+
+
+def write(relative: str, text: str):
+    def spoil(run: Path, tmp: Path) -> None:
+        (tmp / relative).parent.mkdir(parents=True, exist_ok=True)
+        (tmp / relative).write_text(text)
+
+    return spoil
+
+
+def both(*spoils):
+    def spoil(run: Path, tmp: Path) -> None:
+        for one in spoils:
+            one(run, tmp)
+
+    return spoil
+
+
+CKPT2 = "{run}/checkpoints/model_0002.pt"
+EVAL = ["--episodes", "1", "--workers", "0", "--quiet"]
+
+CASES = [
+    # 1. corrupt checkpoints: "corrupt", the file named, no "does not fit"
+    Case("eval-truncated", ["eval", "{run}", "--split", "val2", *EVAL], [CKPT2, "corrupt"], truncate("model_0002.pt")),
+    Case(
+        "eval-random-bytes",
+        ["eval", "{run}", "--split", "val2", *EVAL],
+        [CKPT2, "corrupt"],
+        random_bytes("model_0002.pt"),
+    ),
+    Case(
+        "eval-checkpoint-file-of-a-tensor",
+        ["eval", CKPT2, "--split", "val2", *EVAL],
+        [CKPT2, "corrupt", "a torch file holding a Tensor"],
+        tensor_file("model_0002.pt"),
+    ),
+    Case(
+        "select-one-truncated",
+        ["select", "{run}", *EVAL],
+        ["{run}/checkpoints/model_0001.pt", "corrupt"],
+        truncate("model_0001.pt"),
+    ),
+    Case(
+        "export-truncated",
+        ["export", "{run}", "--format", "torchscript", "--out", "{tmp}/policy.pt"],
+        [CKPT2, "corrupt"],
+        truncate("model_0002.pt"),
+    ),
+    Case(
+        "resume-with-every-checkpoint-corrupt",
+        ["train", "--out", "{run}", "--resume", "--quiet"],
+        ["no readable checkpoint", "{run}/checkpoints/model_0001.pt: corrupt", CKPT2 + ": corrupt"],
+        every_checkpoint(truncate),
+    ),
+    Case(
+        "selected-json-not-json",
+        ["eval", "{run}", "--split", "val2", *EVAL],
+        ["{run}/selected.json: cannot read it"],
+        write("run/selected.json", '{"checkp'),
+    ),
+    Case(
+        "selected-json-names-a-missing-checkpoint",
+        ["eval", "{run}", "--split", "val2", *EVAL],
+        ["{run}/selected.json names checkpoints/model_0009.pt, which is missing"],
+        write("run/selected.json", '{"checkpoint": "checkpoints/model_0009.pt", "split": "val1"}'),
+    ),
+    Case(
+        "eval-a-file-that-is-no-checkpoint",
+        ["eval", "{run}/config.yaml", *EVAL],
+        ["{run}/config.yaml: expected a run folder or a checkpoint file RUN/checkpoints/model_XXXX.pt"],
+    ),
+]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory) -> Path:
+    return train_tiny_run(tmp_path_factory.mktemp("bad-inputs"))
+
+
+def forbid_heavy_work(monkeypatch) -> None:
+    def heavy(*args, **kwargs):
+        raise AssertionError("heavy work started before the arguments were checked")
+
+    for module, name in (
+        (policies.train.runner, "run_training"),
+        (policies.envs.scenes, "prepare_scenes"),
+        (policies.evaluate.run, "run_evaluation"),
+        (policies.evaluate.run, "run_selection"),
+    ):
+        monkeypatch.setattr(module, name, heavy)
+
+
+def snapshot(folder: Path) -> dict:
+    """Every path under ``folder`` with its size and modification time."""
+    return {str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns) for p in sorted(folder.rglob("*"))}
+
+
+@pytest.mark.parametrize("case", CASES, ids=[case.name for case in CASES])
+def test_hostile_input_fails_in_one_line_naming_the_problem_and_leaves_the_files_alone(
+    case, tiny_run, tmp_path, capsys, monkeypatch
+):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    if case.spoil is not None:
+        case.spoil(run, tmp_path)
+    forbid_heavy_work(monkeypatch)
+    monkeypatch.chdir(tmp_path)  # default outputs (runs/...) would land here
+    before = snapshot(tmp_path)
+    argv = [arg.format(run=run, tmp=tmp_path) for arg in case.argv]
+    assert main(argv) == case.exit_status
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("policies: error: ") and "\n" not in err, err
+    for part in case.message:
+        assert part.format(run=run, tmp=tmp_path) in err, err
+    assert snapshot(tmp_path) == before  # nothing written, nothing half-written, nothing removed
+
+
+def test_resume_past_a_corrupt_newest_checkpoint_warns_in_one_line_naming_it_and_trains_on(
+    tiny_run, tmp_path, monkeypatch
+):
+    run = tmp_path / "run"
+    shutil.copytree(tiny_run, run)
+    truncate("model_0002.pt")(run, tmp_path)
+    started = []
+    monkeypatch.setattr(policies.train.runner, "run_training", lambda config, resume, **kwargs: started.append(resume))
+    with pytest.warns(UserWarning, match="skipping .*model_0002.pt: corrupt.*resuming from model_0001.pt") as warned:
+        assert main(["train", "--out", str(run), "--resume", "--quiet"]) == 0
+    assert started == [True] and (run / "checkpoints" / "model_0002.pt").is_file()
+    record = warned[0]
+    line = _one_line_warning(record.message, record.category, record.filename, record.lineno)
+    assert line.startswith("policies: warning: --resume: skipping ") and line.count("\n") == 1
