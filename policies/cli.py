@@ -183,6 +183,9 @@ def run_config_of(args: argparse.Namespace):
         raise UsageError(f"unknown preset {args.preset!r}; valid presets: {', '.join(PRESETS)}")
     if args.out is None:
         raise UsageError("--out is required (the run folder, e.g. runs/my-run)")
+    check_folder(args.out, "--out")
+    if args.data_dir is not None:
+        check_folder(args.data_dir, "--data-dir")
     stored = Path(args.out) / "config.yaml"
     base = {}
     if args.resume and stored.is_file():
@@ -247,6 +250,36 @@ def check_task(task: str | None) -> None:
         raise UsageError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
 
 
+def check_folder(path: str, option: str) -> None:
+    """``path`` is a folder or can be made one: no file in its place or in a parent's (it is written later)."""
+    if not path:
+        raise UsageError(f"{option}: expected a folder, got an empty name")
+    blocking = _file_in_the_way(Path(path))
+    if blocking == Path(path):
+        raise UsageError(f"{option} {path}: is a file, not a folder")
+    if blocking is not None:
+        raise UsageError(f"{option} {path}: lies inside {blocking}, which is a file, not a folder")
+
+
+def check_output_file(path: str, option: str) -> None:
+    """``path`` can be written as a file: it is no folder, and no parent of it is a file."""
+    if not path:
+        raise UsageError(f"{option}: expected a file name, got an empty name")
+    if Path(path).is_dir():
+        raise UsageError(f"{option} {path}: is a folder; give a file name (e.g. {Path(path) / 'policy.pt'})")
+    blocking = _file_in_the_way(Path(path).parent)
+    if blocking is not None:
+        raise UsageError(f"{option} {path}: lies inside {blocking}, which is a file, not a folder")
+
+
+def _file_in_the_way(path: Path) -> Path | None:
+    """The nearest existing one of ``path`` and its parents when it is not a folder, else None."""
+    for place in (path, *path.parents):
+        if place.exists():
+            return None if place.is_dir() else place
+    return None
+
+
 def check_device(device: str) -> None:
     import torch
 
@@ -283,7 +316,9 @@ def cmd_eval(args: argparse.Namespace) -> int:
 
     if (args.target is None) == (args.baseline is None):
         raise UsageError("give a run folder / checkpoint, or --baseline random|forward (one of them)")
+    _check_eval_folders(args)
     request = EvalRequest.from_args(args, select=False)
+    check_folder(request.out_dir, "--out" if args.out else "the output folder")
     summary = run_evaluation(request)
     _print_summary(summary, request.out_dir, args.quiet)
     return 0
@@ -293,13 +328,21 @@ def cmd_select(args: argparse.Namespace) -> int:
     from policies.evaluate.request import EvalRequest
     from policies.evaluate.run import run_selection
 
+    _check_eval_folders(args)
     request = EvalRequest.from_args(args, select=True)
+    check_folder(request.out_dir, "the output folder")
     selected = run_selection(request)
     print(
         f"selected {selected['checkpoint']} on {selected['split']}: success {selected['success']:.3f}, "
         f"SPL {selected['spl']:.3f} -> {Path(request.run_dir) / 'selected.json'}"
     )
     return 0
+
+
+def _check_eval_folders(args: argparse.Namespace) -> None:
+    for option, path in (("--out", getattr(args, "out", None)), ("--data-dir", args.data_dir)):
+        if path is not None:
+            check_folder(path, option)
 
 
 def cmd_export(args: argparse.Namespace) -> int:
@@ -310,6 +353,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     if args.format not in EXPORT_FORMATS:
         raise UsageError(f"unknown --format {args.format!r}; valid formats: {', '.join(EXPORT_FORMATS)}")
+    check_output_file(args.out, "--out")
     _, _, checkpoint = resolve_run(args.target, args.checkpoint)  # light checks before the export
     if args.format == "onnx":
         missing = [name for name in ("onnx", "onnxscript") if importlib.util.find_spec(name) is None]

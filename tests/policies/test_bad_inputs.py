@@ -86,6 +86,7 @@ def both(*spoils):
     return spoil
 
 
+A_FILE = write("afile", "not a folder\n")
 CKPT2 = "{run}/checkpoints/model_0002.pt"
 EVAL = ["--episodes", "1", "--workers", "0", "--quiet"]
 
@@ -122,6 +123,12 @@ CASES = [
         ["no readable checkpoint", "{run}/checkpoints/model_0001.pt: corrupt", CKPT2 + ": corrupt"],
         every_checkpoint(truncate),
     ),
+    Case(  # 2. the half-written checkpoint of a killed run stays until the checks have passed
+        "resume-with-every-checkpoint-corrupt-and-a-dead-writers-temporary",
+        ["train", "--out", "{run}", "--resume", "--quiet"],
+        ["no readable checkpoint", CKPT2 + ": corrupt"],
+        both(every_checkpoint(truncate), write("run/checkpoints/.model_0003.pt.999999999.tmp", "partial")),
+    ),
     Case(
         "selected-json-not-json",
         ["eval", "{run}", "--split", "val2", *EVAL],
@@ -138,6 +145,44 @@ CASES = [
         "eval-a-file-that-is-no-checkpoint",
         ["eval", "{run}/config.yaml", *EVAL],
         ["{run}/config.yaml: expected a run folder or a checkpoint file RUN/checkpoints/model_XXXX.pt"],
+    ),  # 3. --out / --data-dir where a file is in the way: refused before anything is set up
+    Case("train-out-is-a-file", ["train", "--out", "{tmp}/afile"], ["--out {tmp}/afile: is a file"], A_FILE),
+    Case(
+        "train-out-inside-a-file",
+        ["train", "--out", "{tmp}/afile/run"],
+        ["--out {tmp}/afile/run: lies inside {tmp}/afile, which is a file"],
+        A_FILE,
+    ),
+    Case("train-out-empty", ["train", "--out", ""], ["--out: expected a folder, got an empty name"]),
+    Case(
+        "train-data-dir-is-a-file",
+        ["train", "--out", "{tmp}/new", "--data-dir", "{tmp}/afile"],
+        ["--data-dir {tmp}/afile: is a file"],
+        A_FILE,
+    ),
+    Case(
+        "eval-out-is-a-file",
+        ["eval", "{run}", "--split", "val2", "--out", "{tmp}/afile", *EVAL],
+        ["--out {tmp}/afile: is a file"],
+        A_FILE,
+    ),
+    Case(
+        "eval-baseline-out-inside-a-file",
+        ["eval", "--baseline", "random", "--out", "{tmp}/afile/e", *EVAL],
+        ["--out {tmp}/afile/e: lies inside {tmp}/afile"],
+        A_FILE,
+    ),
+    Case("select-data-dir-is-a-file", ["select", "{run}", "--data-dir", "{tmp}/afile", *EVAL], ["--data-dir"], A_FILE),
+    Case(
+        "export-out-is-a-folder",
+        ["export", "{run}", "--format", "torchscript", "--out", "{run}"],
+        ["--out {run}: is a folder; give a file name"],
+    ),
+    Case(
+        "export-out-inside-a-file",
+        ["export", "{run}", "--format", "onnx", "--out", "{tmp}/afile/policy.onnx"],
+        ["--out {tmp}/afile/policy.onnx: lies inside {tmp}/afile, which is a file"],
+        A_FILE,
     ),
 ]
 
