@@ -18,18 +18,25 @@ what floors are (:func:`survey_reading`, a coarse heightfield of the reading):
 
 - ``floor_m2``: upward-facing surface that is the lowest walkable surface of its
   column with at least the agent's height (LoCoBot, 0.8 m) of headroom above,
-  one cell in from its edges (wall tops and slivers do not count);
+  one survey cell in from its edges (slivers do not count);
+- ``open_sky_m2`` and ``walled``: the part of that floor with nothing above where the
+  agent (radius 0.18 m) fits, and the fraction of its edge where something rises by
+  the agent's height (walls);
 - ``enclosed_empty_m2``: columns with no floor and nothing at the bottom of the scene
   that are enclosed by geometry - walls standing round a missing floor.
 
-A reading's score is the sum of the two; the higher score wins and
-``confidence = 1 - runner-up / winner`` (0 = a tie, 1 = only one reading has any
-floor). Below ``UP_REFUSE_CONFIDENCE`` or when most of the winner's score is missing
-floor (a mesh of walls only), :func:`load_scene` raises a :class:`SceneError` naming
-the file and pointing at ``up=`` / ``--up``; below ``UP_WARN_CONFIDENCE`` it warns
-(:class:`SceneWarning`) and, in such a close call only, takes the file format's
-convention (y for glTF/OBJ, z for PLY/STL). The scores and the confidence are kept in
-``Scene.info["up"]``.
+A room without ceiling is decisive: when exactly one reading has most of its floor
+open to the sky (nothing above) and walled round (at least ``ROOFLESS_WALLED`` = 70 %
+of that floor's edge rises by the agent's height; the other reading of such a scan
+has a "ceiling" - the opposite wall - and an open side), it wins, with that walled
+fraction as its confidence. Otherwise a reading's score is the sum of the two areas;
+the higher score wins and ``confidence = 1 - runner-up / winner`` (0 = a tie, 1 =
+only one reading has any floor). Below ``UP_REFUSE_CONFIDENCE`` (0.15) or when most
+of the winner's score is missing floor (a mesh of walls only), :func:`load_scene`
+raises a :class:`SceneError` naming the file and pointing at ``up=`` / ``--up``; below
+``UP_WARN_CONFIDENCE`` (0.35) it warns (:class:`SceneWarning`) and, in such a close
+call only, takes the file format's convention (y for glTF/OBJ, z for PLY/STL). The
+evidence, the confidence and what decided are kept in ``Scene.info["up"]``.
 
 A y-up file is converted with the rotation (x, y, z) -> (x, -z, y), which keeps
 the frame right-handed and maps +y to +z.
@@ -75,13 +82,18 @@ STOREY_MAX_M = 6.0
 MIN_BUILDING_M = 2.0
 #: Units tried when ``scale`` is None: meters first, then centimeters and millimeters.
 UNIT_SCALES = {"m": 1.0, "cm": 0.01, "mm": 0.001}
-#: The agent whose headroom defines a floor for the up/unit evidence (LoCoBot), meters.
+#: The agent whose headroom and width define a floor for the up/unit evidence (LoCoBot), meters.
 SURVEY_AGENT_HEIGHT = 0.8
+SURVEY_AGENT_RADIUS = 0.18
+#: Highest step within one floor for the survey, meters (``NavMeshSettings.max_climb``).
+SURVEY_MAX_CLIMB = 0.2
 #: Columns along the longer horizontal side of the coarse survey grid.
 SURVEY_COLUMNS = 200
 #: Up-axis confidence below which loading refuses (a near tie), and below which it warns.
 UP_REFUSE_CONFIDENCE = 0.15
 UP_WARN_CONFIDENCE = 0.35
+#: Walled fraction of a floor open to the sky that marks a room without ceiling (decides the up axis).
+ROOFLESS_WALLED = 0.7
 
 #: Each format's usual up axis: decides only a close call (``UP_WARN_CONFIDENCE``), with a warning.
 _FORMAT_UP = {".glb": "y", ".gltf": "y", ".obj": "y", ".ply": "z", ".stl": "z"}
@@ -175,9 +187,11 @@ class Scene:
 
         The arrays are cleaned and checked like a loaded file.
         """
-        vertices = np.asarray(vertices, dtype=np.float64)
-        faces = np.asarray(faces, dtype=np.int64)
+        if not isinstance(name, str) or not name:
+            raise SceneError(f"Scene.from_arrays: name must be a non-empty str, got {name!r}")
         label = f"<arrays {name}>"
+        vertices = _as_vertices(vertices, label)
+        faces = _as_faces(faces, label)
         _check_arrays(vertices, faces, label)
         vertices, faces = _clean(vertices, faces, label)
         digest = hashlib.sha256(vertices.tobytes() + faces.tobytes()).hexdigest()
@@ -291,10 +305,13 @@ class Survey:
         Column side, file units.
     walk_column : (w,) int64
         Flat column index ``j * nx + i`` of each span with a walkable top, sorted by (column, height).
+    walk_top : (w,) float64
+        Height of that top above the scene's bottom, file units.
     walk_headroom : (w,) float64
         Free height above that top, file units (inf when nothing is above).
-    lowest_bottom : (ny * nx,) float64
-        Bottom of the lowest span of each column above ``bottom``, file units (inf for an empty column).
+    lowest_bottom, column_top : (ny * nx,) float64
+        Bottom of the lowest and top of the highest span of each column above the scene's bottom,
+        file units (inf and -inf for an empty column).
     extent : (3,) float64
         Bounding box size in the reading (x, y horizontal, z up), file units.
     """
@@ -303,8 +320,10 @@ class Survey:
     shape: tuple
     cell: float
     walk_column: np.ndarray
+    walk_top: np.ndarray
     walk_headroom: np.ndarray
     lowest_bottom: np.ndarray
+    column_top: np.ndarray
     extent: np.ndarray
 
 
@@ -335,28 +354,40 @@ def survey_reading(vertices: np.ndarray, faces: np.ndarray, axis: str) -> Survey
     headroom = span_headroom(hf, cell_height)
     lowest = np.full(nx * ny, np.inf)
     np.minimum.at(lowest, hf.column, hf.bottom * cell_height)
+    highest = np.full(nx * ny, -np.inf)
+    np.maximum.at(highest, hf.column, hf.top * cell_height)
     return Survey(
         axis=axis,
         shape=(ny, nx),
         cell=cell,
         walk_column=hf.column[hf.walkable],
+        walk_top=hf.top[hf.walkable] * cell_height,
         walk_headroom=headroom[hf.walkable],
         lowest_bottom=lowest,
+        column_top=highest,
         extent=extent,
     )
 
 
-def floor_evidence(survey: Survey, scale: float, agent_height: float = SURVEY_AGENT_HEIGHT) -> dict:
+def floor_evidence(
+    survey: Survey,
+    scale: float,
+    agent_height: float = SURVEY_AGENT_HEIGHT,
+    agent_radius: float = SURVEY_AGENT_RADIUS,
+) -> dict:
     """What floors a reading has when its file unit is ``scale`` meters.
 
     Returns
     -------
     dict
-        ``floor_m2``: lowest walkable surface of each column with at least ``agent_height``
-        (meters) of headroom, one cell in from its edges; ``storey_m2``: the part of it under a
-        ceiling at most ``STOREY_MAX_M`` above; ``enclosed_empty_m2``: columns with no floor and
-        nothing within ``agent_height`` of the scene's bottom, enclosed by other columns (walls
-        round a missing floor). All m^2, rounded to 0.01.
+        ``floor_m2``: the lowest walkable surface of each column with at least ``agent_height``
+        (meters) of headroom, one survey cell in from its edges; ``storey_m2``: the part of it
+        under a ceiling at most ``STOREY_MAX_M`` above; ``open_sky_m2``: the part with nothing
+        above, where an agent of ``agent_radius`` fits (not wall tops); ``walled``: the fraction of the open-sky
+        floor's edge where something rises at least ``agent_height`` above it (1.0 for a room
+        without ceiling, 0 for terrain); ``enclosed_empty_m2``: columns with no floor and nothing
+        within ``agent_height`` of the scene's bottom, enclosed by other columns (walls round a
+        missing floor). Areas in m^2, rounded to 0.01.
     """
     from scipy import ndimage
 
@@ -366,9 +397,28 @@ def floor_evidence(survey: Survey, scale: float, agent_height: float = SURVEY_AG
     columns, first = np.unique(survey.walk_column[ok], return_index=True)
     floor = np.zeros(ny * nx, dtype=bool)
     floor[columns] = True
-    roofed = np.zeros(ny * nx, dtype=bool)
-    roofed[columns] = survey.walk_headroom[ok][first] <= STOREY_MAX_M / scale
+    headroom = np.zeros(ny * nx)
+    headroom[columns] = survey.walk_headroom[ok][first]
+    top = np.full(ny * nx, -np.inf)
+    top[columns] = survey.walk_top[ok][first]
     inner = ndimage.binary_erosion(floor.reshape(ny, nx)).reshape(-1)
+    # open sky where the agent fits (an opening by its radius drops wall tops); its edge is walled
+    # where the next column rises agent_height above the floor
+    reach = max(1, int(np.ceil(agent_radius / (survey.cell * scale) - 1e-9)))
+    climb = SURVEY_MAX_CLIMB / scale + survey.cell  # a step, or a slope up to 45 degrees
+    sky = (floor & np.isinf(headroom)).reshape(ny, nx)
+    level = np.where(sky, top.reshape(ny, nx), 0.0)
+    flat = sky.copy()  # open to the sky, and so are its 4 neighbours at the same level (within a step)
+    for axis in (0, 1):
+        for step in (1, -1):
+            same = np.roll(sky, step, axis) & (np.abs(np.roll(level, step, axis) - level) <= climb)
+            flat &= same
+    core = ndimage.binary_erosion(flat, iterations=reach)  # where the agent fits: no wall tops
+    sky = ndimage.binary_dilation(core, iterations=reach + 1) & sky  # back out to the floor's edge
+    edge = ndimage.binary_dilation(sky) & ~sky
+    near_level = ndimage.maximum_filter(np.where(sky, level, -np.inf), size=3)
+    walls = edge & (survey.column_top.reshape(ny, nx) >= near_level + need)
+    # walls round a missing floor
     empty = (~floor & (survey.lowest_bottom >= need)).reshape(ny, nx)
     labels, _ = ndimage.label(empty)
     outside = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
@@ -376,7 +426,9 @@ def floor_evidence(survey: Survey, scale: float, agent_height: float = SURVEY_AG
     cell_m2 = (survey.cell * scale) ** 2
     return {
         "floor_m2": round(float(inner.sum() * cell_m2), 2),
-        "storey_m2": round(float((inner & roofed).sum() * cell_m2), 2),
+        "storey_m2": round(float((inner & (headroom <= STOREY_MAX_M / scale)).sum() * cell_m2), 2),
+        "open_sky_m2": round(float(sky.sum() * cell_m2), 2),
+        "walled": round(float(walls.sum() / max(int(edge.sum()), 1)), 3),
         "enclosed_empty_m2": round(float(enclosed.sum() * cell_m2), 2),
     }
 
@@ -413,10 +465,16 @@ def choose_up(
         score[axis] = (evidence[axis]["floor_m2"] + evidence[axis]["enclosed_empty_m2"]) / s**2
     best, other = sorted(score, key=lambda a: (-score[a], a))
     confidence = 1.0 - score[other] / score[best] if score[best] > 0 else 0.0
+    decided_by = "floor area"
+    roofless = [a for a, e in evidence.items() if _roofless_room(e)]
+    if len(roofless) == 1:  # walls round a floor open to the sky: a room whose ceiling is missing
+        best, other = roofless[0], next(a for a in evidence if a != roofless[0])
+        confidence, decided_by = evidence[best]["walled"], "walled floor open to the sky"
     info = {
         "axis": best,
         "requested": "auto",
         "confidence": round(float(confidence), 3),
+        "decided_by": decided_by,
         "evidence": evidence,
     }
     seen = "; ".join(
@@ -456,6 +514,12 @@ def choose_up(
         )
         return chosen, info
     return best, info
+
+
+def _roofless_room(evidence: dict) -> bool:
+    """A reading's floor is mostly open to the sky and walled round (a scan without ceiling)."""
+    sky = evidence["open_sky_m2"]
+    return sky > 0 and sky >= 0.5 * evidence["floor_m2"] and evidence["walled"] >= ROOFLESS_WALLED
 
 
 # ------------------------------------------------------------------- evidence: the file's unit
@@ -615,6 +679,41 @@ def _read_flat(path: Path) -> tuple[np.ndarray, np.ndarray]:
             f"{path}: every vertex is at the origin: an extension was not decoded ({', '.join(sorted(extensions))})"
         )
     return vertices, np.concatenate(faces)
+
+
+def _as_vertices(vertices, label: str) -> np.ndarray:
+    """``vertices`` as a float64 array; a SceneError (not numpy's) for anything not numeric."""
+    try:
+        array = np.asarray(vertices)
+        if array.dtype == object or array.dtype.kind not in "iuf":
+            raise TypeError(f"dtype {array.dtype}")
+        return array.astype(np.float64)
+    except (TypeError, ValueError) as exc:
+        raise SceneError(
+            f"{label}: vertices must be an (n, 3) array of numbers (meters), got {type(vertices).__name__} ({exc})"
+        ) from None
+
+
+def _as_faces(faces, label: str) -> np.ndarray:
+    """``faces`` as an int64 array; a SceneError for non-numbers, booleans and non-integer indices
+    (which ``astype`` would silently truncate)."""
+    try:
+        array = np.asarray(faces)
+        if array.dtype == object or array.dtype.kind not in "iuf":
+            raise TypeError(f"dtype {array.dtype}")
+    except (TypeError, ValueError) as exc:
+        raise SceneError(
+            f"{label}: faces must be an (m, 3) array of integer vertex indices, got {type(faces).__name__} ({exc})"
+        ) from None
+    if array.dtype.kind == "f":
+        fractional = ~np.isfinite(array) | (array != np.round(array))
+        if fractional.any():
+            row = int(np.argwhere(fractional)[0][0]) if array.ndim > 1 else 0
+            bad = array[row] if array.ndim > 1 else array
+            raise SceneError(
+                f"{label}: faces must be integer vertex indices, got {np.asarray(bad).tolist()} in row {row}"
+            )
+    return array.astype(np.int64)
 
 
 def _check_arrays(vertices: np.ndarray, faces: np.ndarray, label: str) -> None:

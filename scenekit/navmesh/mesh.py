@@ -198,10 +198,21 @@ def build_navmesh(scene, settings: NavMeshSettings = NavMeshSettings(), progress
     Raises
     ------
     NavMeshError
-        When nothing is navigable (the message names the scene and the stage that emptied it).
+        When ``scene`` or ``settings`` is of the wrong type, or nothing is navigable (the message
+        names the scene, what emptied it in user terms and which setting to change).
     """
     from tqdm import tqdm
 
+    from scenekit.scene import Scene
+
+    if not isinstance(scene, Scene):
+        raise NavMeshError(
+            f"build_navmesh: scene must be a scenekit.Scene (from load_scene(path) or Scene.from_arrays), "
+            f"got {type(scene).__name__}"
+        )
+    if not isinstance(settings, NavMeshSettings):
+        hint = "; build one with NavMeshSettings.from_dict(...)" if isinstance(settings, dict) else ""
+        raise NavMeshError(f"build_navmesh: settings must be a NavMeshSettings, got {type(settings).__name__}{hint}")
     s = settings
     t_start = time.perf_counter()
     timing = {}
@@ -236,14 +247,25 @@ def build_navmesh(scene, settings: NavMeshSettings = NavMeshSettings(), progress
     keep = erode_walkable(spans.column, links, nx, s.cell_size, s.agent_radius)
     t = stage("erode", t)
     _require(
-        int(keep.sum()), scene, f"every walkable cell is within agent_radius {s.agent_radius:g} m of a wall or edge"
+        int(keep.sum()),
+        scene,
+        f"the floor is too narrow for the agent: every walkable place is closer than the agent radius "
+        f"{s.agent_radius:g} m to a wall or edge ({len(spans.column) * s.cell_size**2:.2f} m^2 walkable before "
+        f"that; a smaller agent_radius / --agent-radius fits more)",
     )
     labels = label_islands(links, keep)
     t = stage("islands", t)
+    largest = float(np.bincount(labels[labels >= 0]).max()) * s.cell_size**2
     labels = drop_small_islands(labels, s.cell_size**2, s.min_island_area)
     t = stage("small_islands", t)
     bar.close()
-    _require(int((labels >= 0).sum()), scene, f"every island is smaller than min_island_area {s.min_island_area:g} m^2")
+    _require(
+        int((labels >= 0).sum()),
+        scene,
+        f"the largest connected walkable area is {largest:.2f} m^2 (with the agent kept {s.agent_radius:g} m "
+        f"from walls), smaller than the {s.min_island_area:g} m^2 a navigable area needs; "
+        f"to keep it, lower NavMeshSettings.min_island_area (e.g. min_island_area={0.5 * largest:.2g})",
+    )
 
     final = labels >= 0
     remap = np.full(len(final) + 1, -1, dtype=np.int64)
@@ -320,6 +342,11 @@ class NavMesh:
         self.cell_z = np.asarray(cell_z, dtype=np.float64)
         self.links = np.asarray(links, dtype=np.int64)
         self.cell_island = np.asarray(cell_island, dtype=np.int64)
+        if len(self.cell_z) == 0:
+            raise NavMeshError(
+                f"navmesh of {scene_name!r} has no navigable cells (an empty navmesh cannot answer queries; "
+                f"build_navmesh raises instead of making one)"
+            )
         column = self.cell_j * nx + self.cell_i
         self.cell_layer = column_rank(column)
         layers = int(self.cell_layer.max()) + 1
@@ -349,21 +376,29 @@ class NavMesh:
         return float(len(self.cell_z) * self.cell_size**2)
 
     def world_to_cell(self, points) -> np.ndarray:
-        """(n, 2) int64 column (i, j) of each point's (x, y); (2,) for one point; may lie outside the grid."""
-        p = np.asarray(points, dtype=np.float64)
+        """(n, 2) int64 column (i, j) of each point's (x, y); (2,) for one point; may lie outside the grid.
+
+        ``points`` : (2,), (3,), (n, 2) or (n, 3) float, meters, world frame."""
+        p = _numbers(points, "world_to_cell", "points")
+        if p.ndim not in (1, 2) or p.shape[-1] not in (2, 3) or not np.isfinite(p).all():
+            raise NavMeshError(
+                f"world_to_cell: points must be finite with shape (2,), (3,), (n, 2) or (n, 3), got {p.shape}"
+            )
         ij = np.floor((p[..., :2] - self.origin) / self.cell_size).astype(np.int64)
         return ij
 
     def cell_to_world(self, cells, layer=None) -> np.ndarray:
         """Column centers: (n, 2) float64 (x, y) for (n, 2) int (i, j); with ``layer`` (n,) int,
         (n, 3) (x, y, floor z), z NaN where that layer has no cell."""
-        ij = np.asarray(cells, dtype=np.int64)
+        ij = _indices(cells, "cell_to_world", "cells")
+        if ij.ndim not in (1, 2) or ij.shape[-1] != 2:
+            raise NavMeshError(f"cell_to_world: cells must have shape (2,) or (n, 2), got {ij.shape}")
         xy = self.origin + (ij + 0.5) * self.cell_size
         if layer is None:
             return xy
         ny, nx = self.shape
         inside = (ij[..., 0] >= 0) & (ij[..., 0] < nx) & (ij[..., 1] >= 0) & (ij[..., 1] < ny)
-        layer = np.asarray(layer, dtype=np.int64)
+        layer = _indices(layer, "cell_to_world", "layer")
         inside &= (layer >= 0) & (layer < self.cell_index.shape[0])
         cell = self.cell_index[
             np.where(inside, layer, 0), np.where(inside, ij[..., 1], 0), np.where(inside, ij[..., 0], 0)
@@ -380,7 +415,7 @@ class NavMesh:
         return LayerGrids(height, island, self.origin.copy(), self.cell_size)
 
     def _points(self, p, what: str) -> tuple[np.ndarray, bool]:
-        p = np.asarray(p, dtype=np.float64)
+        p = _numbers(p, what, "points")
         single = p.shape == (3,)
         if not single and (p.ndim != 2 or p.shape[1] != 3):
             raise NavMeshError(f"{what}: points must have shape (3,) or (n, 3), got {p.shape}")
@@ -437,6 +472,12 @@ class NavMesh:
             When no navigable cell center lies within ``radius`` of a point.
         """
         p, single = self._points(p, "snap")
+        if (
+            isinstance(radius, bool)
+            or not isinstance(radius, (int, float, np.integer, np.floating))
+            or not (np.isfinite(radius) and radius > 0)
+        ):
+            raise NavMeshError(f"snap: radius must be a positive number of meters, got {radius!r}")
         cell = self.locate(p)
         if self._kdtree is None:
             from scipy.spatial import cKDTree
@@ -550,7 +591,7 @@ class NavMesh:
 
         Returns the two paths written.
         """
-        npz, meta = _file_pair(path)
+        npz, meta = _file_pair(path, "save")
         npz.parent.mkdir(parents=True, exist_ok=True)
         np.savez_compressed(
             npz,
@@ -588,7 +629,7 @@ class NavMesh:
         NavMeshError
             A missing or corrupt file, an unknown version, or a stale navmesh (hash differs).
         """
-        npz, meta = _file_pair(path)
+        npz, meta = _file_pair(path, "load")
         for f in (meta, npz):
             if not f.is_file():
                 raise NavMeshError(f"{f}: no such navmesh file")
@@ -670,8 +711,29 @@ class NavMesh:
         ]
 
 
-def _file_pair(path) -> tuple[Path, Path]:
+def _numbers(value, what: str, name: str, unit: str = "meters") -> np.ndarray:
+    """``value`` as a float64 array, or a NavMeshError naming the call and the argument."""
+    try:
+        array = np.asarray(value)
+        if array.dtype == object or array.dtype.kind not in "iuf":
+            raise TypeError(f"dtype {array.dtype}")
+        return array.astype(np.float64)
+    except (TypeError, ValueError) as exc:
+        raise NavMeshError(f"{what}: {name} must be numbers ({unit}), got {type(value).__name__} ({exc})") from None
+
+
+def _indices(value, what: str, name: str) -> np.ndarray:
+    """``value`` as an int64 array of whole numbers; floats with a fraction are refused, not truncated."""
+    array = _numbers(value, what, name, "integer indices")
+    if not (np.isfinite(array).all() and (array == np.round(array)).all()):
+        raise NavMeshError(f"{what}: {name} must be integers, got {np.asarray(value).tolist()!r:.80}")
+    return array.astype(np.int64)
+
+
+def _file_pair(path, what: str = "navmesh") -> tuple[Path, Path]:
     """(npz, json) paths for ``BASE`` or ``BASE.navmesh`` (also accepts the .npz/.json names)."""
+    if not isinstance(path, (str, Path)) or not str(path):
+        raise NavMeshError(f"NavMesh.{what}: path must be a non-empty str or pathlib.Path, got {path!r}")
     path = Path(path)
     name = path.name
     for suffix in (".navmesh.npz", ".navmesh.json", ".navmesh"):

@@ -117,9 +117,10 @@ def test_an_implausible_scene_with_no_single_unit_is_refused(tmp_path):
 # ------------------------------------------------------------------------- up axis
 @pytest.mark.parametrize("suffix", [".obj", ".glb", ".ply"])
 @pytest.mark.parametrize("up", ["z", "y"])
-@pytest.mark.parametrize("size", [(5.0, 4.0, 1.8), (4.0, 4.0, 2.0), (6.0, 3.0, 1.4)])
+@pytest.mark.parametrize("size", [(5.0, 4.0, 1.8), (4.0, 4.0, 2.0), (6.0, 3.0, 1.4), (1.3, 1.1, 1.8)])
 def test_a_room_without_ceiling_is_read_the_right_way_up_in_every_format(tmp_path, suffix, up, size):
-    """ScanNet-like: walls 1.4-2 m high and no ceiling; the walls are as large as the floor."""
+    """ScanNet-like: walls 1.4-2 m high and no ceiling; the walls are as large as the floor (larger in
+    the 1.3 x 1.1 m closet), so only the open sky above a walled floor tells which way is up."""
     width, depth, height = size
     path = write_parts(tmp_path / f"scan{suffix}", closed_room(width, depth, height=height, ceiling=False), up=up)
     with warnings.catch_warnings():
@@ -128,10 +129,35 @@ def test_a_room_without_ceiling_is_read_the_right_way_up_in_every_format(tmp_pat
     assert scene.up_axis == up
     np.testing.assert_allclose(scene.extent, [width + 0.2, depth + 0.2, height], atol=1e-6)
     report = scene.info["up"]
-    assert report["axis"] == up and report["requested"] == "auto" and report["confidence"] >= 0.35
-    floors = {axis: e["floor_m2"] for axis, e in report["evidence"].items()}
-    assert floors[up] > 0.8 * (width - 0.1) * (depth - 0.1)  # the floor less one survey cell round it
-    assert floors["y" if up == "z" else "z"] < 0.6 * floors[up]  # a wall, read as a floor
+    assert report["axis"] == up and report["requested"] == "auto" and report["format_convention"] in "yz"
+    assert report["decided_by"] == "walled floor open to the sky" and report["confidence"] >= 0.8
+    right, wrong = report["evidence"][up], report["evidence"]["y" if up == "z" else "z"]
+    assert right["open_sky_m2"] > (width - 0.4) * (depth - 0.4) and right["walled"] >= 0.8
+    assert wrong["open_sky_m2"] == 0.0  # read sideways, the opposite wall is a ceiling over the "floor"
+
+
+def test_larger_floors_decide_a_room_with_ceiling(tmp_path):
+    path = write_parts(tmp_path / "flat.obj", closed_room(8.0, 6.0, height=2.5), up="z")
+    scene = load_scene(path)
+    report = scene.info["up"]
+    assert scene.up_axis == "z" and report["decided_by"] == "floor area" and report["confidence"] >= 0.5
+    assert report["evidence"]["z"]["storey_m2"] > 0.9 * report["evidence"]["z"]["floor_m2"]
+
+
+def test_a_near_tie_warns_and_says_what_decided(tmp_path):
+    """A closed empty 3 x 3 x 2.5 m box reads about as well on its side: the warning names the evidence."""
+    path = write_parts(tmp_path / "cube.ply", closed_room(3.0, 3.0, height=2.5))
+    with pytest.warns(SceneWarning, match=r"cube.ply: took z as up, but it was a close call.*convention is z.*--up"):
+        scene = load_scene(path)
+    assert scene.info["up"]["note"].startswith("close call")
+
+
+def test_a_tie_is_refused_naming_the_file_and_up(tmp_path):
+    """A closed empty 3 m cube has the same floor whichever way up: no guess, the user says."""
+    path = write_parts(tmp_path / "cube.obj", closed_room(3.0, 3.0, height=3.0))
+    with pytest.raises(SceneError, match=r"cube.obj: cannot tell the up axis.*confidence 0.0\d < 0.15.*--up y\|z"):
+        load_scene(path)
+    assert load_scene(path, up="z").up_axis == "z"
 
 
 def test_a_mesh_of_walls_without_floor_is_refused(tmp_path):
@@ -208,6 +234,38 @@ def test_absurd_extent(tmp_path):
     trimesh.creation.box(extents=[0.01, 0.01, 0.01]).export(path)
     with pytest.raises(SceneError, match="tiny.stl.*absurd extent"):
         load_scene(path)
+
+
+V3 = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 3.0, 0.0]])
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: load_scene(None), r"load_scene: path must be a str or pathlib.Path of a mesh file, got NoneType"),
+        (lambda: load_scene(3), r"path must be a str or pathlib.Path .*got int"),
+        (lambda: Scene.from_arrays(None, [[0, 1, 2]]), r"<arrays scene>: vertices must be an \(n, 3\) array of num"),
+        (lambda: Scene.from_arrays([["a", "b", "c"]] * 3, [[0, 1, 2]]), r"vertices must be .*numbers.*<U1"),
+        (lambda: Scene.from_arrays([[0, 0], [1, 1, 1]], [[0, 1, 2]]), r"vertices must be an \(n, 3\) array"),
+        (lambda: Scene.from_arrays(V3, [[0, 1, 2.5]]), r"faces must be integer vertex indices, got \[0.0, 1.0, 2.5\]"),
+        (lambda: Scene.from_arrays(V3, [[0, 1, np.nan]]), r"faces must be integer vertex indices.*row 0"),
+        (lambda: Scene.from_arrays(V3, np.array([[True, False, True]])), r"faces must be .*integer.*bool"),
+        (lambda: Scene.from_arrays(V3, None), r"faces must be an \(m, 3\) array of integer .*got NoneType"),
+        (lambda: Scene.from_arrays(V3, [[0, 1, 2]], name=None), r"Scene.from_arrays: name must be a non-empty str"),
+    ],
+    ids=[
+        *("path-none", "path-int", "vertices-none", "vertices-str", "vertices-ragged"),
+        *("face-2.5", "face-nan", "faces-bool", "faces-none", "name-none"),
+    ],
+)
+def test_bad_python_arguments_raise_scene_errors_naming_the_argument(call, message):
+    with pytest.raises(SceneError, match=message):
+        call()
+
+
+def test_whole_float_face_indices_are_accepted():
+    scene = Scene.from_arrays(V3, np.array([[0.0, 1.0, 2.0]]))
+    assert scene.faces.dtype == np.int64 and scene.triangle_count == 1
 
 
 def test_bad_options(shared_scenes):

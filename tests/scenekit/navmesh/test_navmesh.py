@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import warnings
 
 import numpy as np
@@ -19,7 +20,7 @@ from scenekit.navmesh.heightfield import (
     rasterize_triangles,
 )
 from scenekit.scene import SceneWarning
-from tests.meshes import box, quad, scene_of, two_storey
+from tests.meshes import box, closed_room, quad, scene_of, two_storey
 
 SETTINGS = NavMeshSettings()
 CS = SETTINGS.cell_size
@@ -288,6 +289,62 @@ def test_bad_query_points_raise(room):
         room.is_navigable([1.0, 2.0])
     with pytest.raises(NavMeshError, match="finite"):
         room.is_navigable([np.nan, 1.0, 0.0])
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda r: build_navmesh(None), r"build_navmesh: scene must be a scenekit.Scene .*got NoneType"),
+        (lambda r: build_navmesh("apt.glb"), r"scene must be a scenekit.Scene \(from load_scene\(path\).*got str"),
+        (lambda r: build_navmesh(scene_of(quad(0, 0, 4, 4)), {"cell_size": 0.1}), r"got dict; .*from_dict"),
+        (lambda r: r.is_navigable(None), r"locate: points must be numbers \(meters\), got NoneType"),
+        (lambda r: r.is_navigable(["a", "b", "c"]), r"locate: points must be numbers"),
+        (lambda r: r.geodesic_distance(None, [1, 1, 0]), r"geodesic_distance: points must be numbers"),
+        (lambda r: r.distance_field("x"), r"distance_field: points must be numbers"),
+        (lambda r: r.snap([1, 1, 0], radius=-1.0), r"snap: radius must be a positive number of meters, got -1.0"),
+        (lambda r: r.snap([9, 9, 0], radius=None), r"snap: radius must be a positive number of meters, got None"),
+        (lambda r: r.cell_to_world([[1.5, 2.5]]), r"cell_to_world: cells must be integers, got \[\[1.5, 2.5\]\]"),
+        (lambda r: r.cell_to_world(None), r"cell_to_world: cells must be numbers \(integer indices\)"),
+        (lambda r: r.world_to_cell(None), r"world_to_cell: points must be numbers"),
+        (lambda r: r.world_to_cell([1.0]), r"world_to_cell: points must be finite with shape \(2,\)"),
+        (lambda r: r.save(None), r"NavMesh.save: path must be a non-empty str or pathlib.Path, got None"),
+        (lambda r: NavMesh.load(None), r"NavMesh.load: path must be a non-empty str or pathlib.Path, got None"),
+        (
+            lambda r: NavMesh((0, 0), (4, 4), [], [], [], np.zeros((0, 4)), [], SETTINGS, "void", "", {}),
+            r"navmesh of 'void' has no navigable cells",
+        ),
+    ],
+    ids=[
+        *("scene-none", "scene-path", "settings-dict", "points-none", "points-str", "geodesic-none", "field-str"),
+        *("radius-negative", "radius-none", "cells-float", "cells-none", "world-none", "world-shape", "save-none"),
+        *("load-none", "empty-navmesh"),
+    ],
+)
+def test_bad_python_arguments_raise_navmesh_errors_naming_the_call(room, call, message):
+    with pytest.raises(NavMeshError, match=message):
+        call(room)
+
+
+def test_a_small_scan_room_is_refused_in_user_terms():
+    """A 1.3 x 1.1 m closet without ceiling: the message says what is too small, by how much, and what to change."""
+    closet = scene_of(*closed_room(1.3, 1.1, height=1.8, ceiling=False), name="closet")
+    with pytest.raises(NavMeshError) as caught:
+        build_navmesh(closet)
+    message = str(caught.value)
+    assert message.startswith("scene 'closet': no walkable floor: the largest connected walkable area is 0.")
+    assert re.search(r"is (0\.\d\d) m\^2 \(with the agent kept 0.18 m from walls\), smaller than the 1 m\^2", message)
+    largest = float(re.search(r"is (0\.\d\d) m\^2", message).group(1))
+    assert largest == pytest.approx((1.3 - 0.4) * (1.1 - 0.4), abs=0.02)
+    assert message.index("largest") < message.index("min_island_area")  # user terms first, the setting last
+    kept = build_navmesh(closet, NavMeshSettings(min_island_area=0.5 * largest))
+    assert kept.navigable_area == pytest.approx(largest)
+
+
+def test_a_floor_too_narrow_for_the_agent_says_so():
+    with pytest.raises(
+        NavMeshError, match=r"'ledge': no walkable floor: the floor is too narrow for the agent: .*0.18 m"
+    ):
+        build_navmesh(scene_of(quad(0, 0, 0.3, 5), name="ledge"))
 
 
 # --------------------------------------------------------------------- files
