@@ -1,0 +1,489 @@
+"""A sweep spec (``sweeps/*.yaml``): its axes, fixed settings and protocol, and the trials they make.
+
+::
+
+    name: smoke                     # the default output folder is sweeps/NAME
+    description: ...
+    fixed:                          # every trial's `policies train` settings
+      scenes: procgen-mini          # dataset card (name or .yaml) or mesh folder
+      preset: cpu
+      steps: 512                    # environment steps per trial: a budget in steps, not minutes
+      envs: 2                       # optional, as the train flags: envs, workers, checkpoint_every,
+      workers: 0                    #   depth_size, device, threads (default: the preset's)
+      data_dir: runs/data
+      config: {train: {...}}        # optional run-config overrides (`policies train --config`)
+    resources: {cpus: 2, gpus: 0}   # what one trial asks Ray for
+    protocol:
+      candidates: 6                 # checkpoints spread over the run (the last included); null: all
+      val1_episodes: 100            # selection on val1 (`policies select`)
+      val2_episodes: 100            # the report on val2 (`policies eval`): evaluation "val2"
+      eval_workers: 2
+      evaluations:                  # extra evaluations of the selected checkpoint, by name
+        socialnav: {task: socialnav, pedestrians: 3}          # split val2, the trial's scenes card
+        transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test}
+        train: {scenes: trial, split: train}                  # the trial's own training scenes
+    estimate: {train_steps_per_second: 650, evaluation_episodes_per_second: 0.9}
+    grids:                          # trials: the product of each grid's axes (a trial in two grids runs once)
+      - name: table1
+        task: [pointnav]
+        num_train_scenes: [1, 2]
+        pedestrians: [0, 6]         # training pedestrians (dyn:N); a task's own (socialnav 3) adds none
+        augment: [none, crop]       # image augmentation stack (no dyn: pedestrians are their own axis)
+        seed: [0, 1, 2]
+        evaluations: [train]        # names of protocol.evaluations this grid's trials get (default: all)
+
+Relative paths (``data_dir``, a mesh folder) are relative to the folder the sweep runs from. The
+findings of :mod:`policies.sweep.findings` read the evaluations named ``val2``, ``socialnav``,
+``transfer-pointnav``, ``transfer-interactivenav`` and ``train``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Mapping
+
+import yaml
+
+from policies.errors import ConfigError
+from scenekit.settings import checked_keys
+
+__all__ = [
+    "AXES",
+    "PRIMARY",
+    "Arm",
+    "Estimate",
+    "EvaluationSpec",
+    "FixedSettings",
+    "Grid",
+    "Protocol",
+    "Resources",
+    "SpecError",
+    "SweepSpec",
+    "Trial",
+    "load_spec",
+]
+
+AXES = ("task", "num_train_scenes", "pedestrians", "augment", "seed")
+"""The axes of a grid, in trial-id order."""
+
+PRIMARY = "val2"
+"""The evaluation every trial gets: its own task on val2 (the paper's report split)."""
+
+TRIAL_SCENES = "trial"
+"""``EvaluationSpec.scenes`` / ``task`` value meaning the trial's own (training scenes, task)."""
+
+
+class SpecError(ConfigError):
+    """A bad sweep spec: the message names the file, the key and the valid values."""
+
+
+def _integer(owner: object, name: str, low: int, where: str | None = None) -> None:
+    where = where or type(owner).__name__
+    _integer_value(f"{where}.{name}", getattr(owner, name), low)
+
+
+def _integer_value(where: str, value: object, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise SpecError(f"{where}: expected an int >= {low}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class FixedSettings:
+    """The `policies train` settings every trial shares.
+
+    Attributes
+    ----------
+    scenes : dataset card name or file, or a folder of meshes (the trials' training scenes).
+    steps : environment steps per trial, >= 1.
+    preset : a key of :data:`policies.config.PRESETS`, default "cpu".
+    envs, workers, checkpoint_every, depth_size, device, threads : the train flags of those names;
+        None: the preset's.
+    data_dir : generated scenes and navmesh caches, default "runs/data".
+    config : run-config overrides as a nested mapping (written as ``policies train --config``).
+    """
+
+    scenes: str
+    steps: int
+    preset: str = "cpu"
+    envs: int | None = None
+    workers: int | None = None
+    checkpoint_every: int | None = None
+    depth_size: int | None = None
+    device: str | None = None
+    threads: int | None = None
+    data_dir: str = "runs/data"
+    config: Mapping = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        from policies.config import PRESETS
+
+        _integer(self, "steps", 1)
+        for name in ("envs", "checkpoint_every", "depth_size", "threads"):
+            if getattr(self, name) is not None:
+                _integer(self, name, 1)
+        if self.workers is not None:
+            _integer(self, "workers", 0)
+        if self.preset not in PRESETS:
+            raise SpecError(f"fixed.preset: expected one of {list(PRESETS)}, got {self.preset!r}")
+        if not isinstance(self.config, Mapping):
+            raise SpecError(f"fixed.config: expected a mapping of run-config keys, got {self.config!r}")
+
+
+@dataclass(frozen=True)
+class EvaluationSpec:
+    """One evaluation of a trial's selected checkpoint (``policies eval``).
+
+    Attributes
+    ----------
+    name : names the output folder and the results' ``evaluation`` field.
+    task : a task of :data:`policies.envs.tasks.TASKS`, or "trial" (the trial's own; default).
+    scenes : card or folder; None: ``fixed.scenes``; "trial": the first K training scenes the trial
+        trained on (a folder of links, :func:`policies.sweep.stages.trial_scenes`).
+    split : split of ``scenes``, default "val2".
+    pedestrians : pedestrians per episode, >= 0; None: the task's own (socialnav 3).
+    episodes : >= 1; None: ``protocol.val2_episodes``.
+    """
+
+    name: str
+    task: str = TRIAL_SCENES
+    scenes: str | None = None
+    split: str = PRIMARY
+    pedestrians: int | None = None
+    episodes: int | None = None
+
+    def __post_init__(self) -> None:
+        from policies.envs.tasks import TASKS
+
+        if not isinstance(self.name, str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", self.name):
+            raise SpecError(f"evaluation name {self.name!r}: expected letters, digits, '-', '_' or '.'")
+        if self.task != TRIAL_SCENES and self.task not in TASKS:
+            valid = ["trial", *TASKS]
+            raise SpecError(f"evaluations.{self.name}.task: expected one of {valid}, got {self.task!r}")
+        if self.pedestrians is not None:
+            _integer(self, "pedestrians", 0, f"evaluations.{self.name}")
+        if self.episodes is not None:
+            _integer(self, "episodes", 1, f"evaluations.{self.name}")
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Selection and evaluation of every trial (the paper: best of val1, reported on val2).
+
+    Attributes
+    ----------
+    candidates : checkpoints evaluated on val1, spread evenly over the run with the last included,
+        >= 1; None: every checkpoint. Default 6.
+    val1_episodes, val2_episodes : fixed episodes of the selection and of the report, >= 1 (100).
+    eval_workers : evaluation processes, >= 0 (2).
+    plots : trajectory plots per evaluation, >= 0 (0).
+    evaluations : the extra evaluations (:class:`EvaluationSpec`), by name.
+    """
+
+    candidates: int | None = 6
+    val1_episodes: int = 100
+    val2_episodes: int = 100
+    eval_workers: int = 2
+    plots: int = 0
+    evaluations: tuple[EvaluationSpec, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.candidates is not None:
+            _integer(self, "candidates", 1, "protocol")
+        for name in ("val1_episodes", "val2_episodes"):
+            _integer(self, name, 1, "protocol")
+        for name in ("eval_workers", "plots"):
+            _integer(self, name, 0, "protocol")
+        names = [e.name for e in self.evaluations]
+        if PRIMARY in names:
+            raise SpecError(f"protocol.evaluations: {PRIMARY!r} is every trial's own evaluation; name it otherwise")
+
+    def evaluation(self, name: str) -> EvaluationSpec:
+        """The extra evaluation called ``name`` (SpecError listing the valid names)."""
+        for evaluation in self.evaluations:
+            if evaluation.name == name:
+                return evaluation
+        raise SpecError(f"evaluation {name!r}: not in protocol.evaluations {[e.name for e in self.evaluations]}")
+
+
+@dataclass(frozen=True)
+class Resources:
+    """What one trial asks a Ray cluster for: ``cpus`` > 0 (default 2), ``gpus`` >= 0 (default 0)."""
+
+    cpus: float = 2
+    gpus: float = 0
+
+    def __post_init__(self) -> None:
+        for name, low in (("cpus", 0.0), ("gpus", 0.0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < low:
+                raise SpecError(f"resources.{name}: expected a number >= {low:g}, got {value!r}")
+        if self.cpus == 0:
+            raise SpecError("resources.cpus: expected a number > 0, got 0")
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Measured speeds a spec's cost estimate is computed from (:mod:`policies.sweep.cost`); None: unknown.
+
+    Attributes
+    ----------
+    train_steps_per_second : training environment steps per wall second, > 0.
+    evaluation_episodes_per_second : evaluation episodes per wall second (all eval workers), > 0.
+    """
+
+    train_steps_per_second: float | None = None
+    evaluation_episodes_per_second: float | None = None
+
+    def __post_init__(self) -> None:
+        for item in fields(self):
+            value = getattr(self, item.name)
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
+                raise SpecError(f"estimate.{item.name}: expected a number > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A product of axis values (:data:`AXES`); ``evaluations`` None: all of the protocol's."""
+
+    name: str
+    task: tuple[str, ...] = ("pointnav",)
+    num_train_scenes: tuple[int, ...] = (1,)
+    pedestrians: tuple[int, ...] = (0,)
+    augment: tuple[str, ...] = ("none",)
+    seed: tuple[int, ...] = (0,)
+    evaluations: tuple[str, ...] | None = None
+
+
+@dataclass(frozen=True, order=True)
+class Arm:
+    """A training configuration (a trial without its seed): the unit the tables and findings compare."""
+
+    task: str
+    num_train_scenes: int
+    pedestrians: int
+    augment: str
+
+    @property
+    def label(self) -> str:
+        return f"{self.task}, {self.num_train_scenes} scenes, {self.pedestrians} ppl, {self.augment}"
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One training run of a sweep and its evaluations (``evaluations[0]`` is :data:`PRIMARY`)."""
+
+    task: str
+    num_train_scenes: int
+    pedestrians: int
+    augment: str
+    seed: int
+    grids: tuple[str, ...] = ()
+    evaluations: tuple[EvaluationSpec, ...] = (EvaluationSpec(PRIMARY),)
+
+    @property
+    def id(self) -> str:
+        """Folder name: ``pointnav-k2-p6-crop+cutout-seed0``."""
+        augment = re.sub(r"[^A-Za-z0-9+.-]", "_", self.augment)
+        return f"{self.task}-k{self.num_train_scenes}-p{self.pedestrians}-{augment}-seed{self.seed}"
+
+    @property
+    def arm(self) -> Arm:
+        return Arm(self.task, self.num_train_scenes, self.pedestrians, self.augment)
+
+    @property
+    def augment_stack(self) -> str:
+        """The ``--augment`` of the trial: ``dyn:P`` (above the task's own pedestrians) + the image stack."""
+        from policies.envs.tasks import TASKS
+
+        parts = [f"dyn:{self.pedestrians}"] if self.pedestrians > TASKS[self.task].default_pedestrians else []
+        parts += [] if self.augment == "none" else [self.augment]
+        return "+".join(parts) or "none"
+
+    def axes(self) -> dict:
+        return {name: getattr(self, name) for name in AXES}
+
+    def train_argv(self, fixed: FixedSettings, run_dir: str | Path) -> list[str]:
+        """``policies train`` arguments of the trial (without ``--config`` / ``--resume``)."""
+        argv = ["train", "--task", self.task, "--scenes", fixed.scenes, "--split", "train"]
+        argv += ["--num-train-scenes", str(self.num_train_scenes), "--augment", self.augment_stack]
+        argv += ["--preset", fixed.preset, "--steps", str(fixed.steps), "--seed", str(self.seed)]
+        for name in ("envs", "workers", "checkpoint_every", "depth_size", "device", "threads"):
+            value = getattr(fixed, name)
+            if value is not None:
+                argv += [f"--{name.replace('_', '-')}", str(value)]
+        return [*argv, "--data-dir", fixed.data_dir, "--out", str(run_dir), "--quiet"]
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A whole spec file (module docstring)."""
+
+    name: str
+    fixed: FixedSettings
+    protocol: Protocol = Protocol()
+    grids: tuple[Grid, ...] = ()
+    resources: Resources = Resources()
+    estimate: Estimate = Estimate()
+    description: str = ""
+    path: str | None = None
+
+    def trials(self) -> list[Trial]:
+        """Every grid's trials, sorted by id; a trial in several grids appears once with all their evaluations."""
+        merged: dict[str, Trial] = {}
+        for grid in self.grids:
+            names = [e.name for e in self.protocol.evaluations] if grid.evaluations is None else grid.evaluations
+            extra = tuple(self.protocol.evaluation(name) for name in names)
+            for values in itertools.product(*(getattr(grid, axis) for axis in AXES)):
+                trial = Trial(*values, grids=(grid.name,), evaluations=(EvaluationSpec(PRIMARY), *extra))
+                if trial.id in merged:
+                    old = merged[trial.id]
+                    known = {e.name for e in old.evaluations}
+                    evaluations = old.evaluations + tuple(e for e in trial.evaluations if e.name not in known)
+                    trial = Trial(*values, grids=(*old.grids, grid.name), evaluations=evaluations)
+                merged[trial.id] = trial
+        return [merged[key] for key in sorted(merged)]
+
+    def with_data_dir(self, data_dir: str) -> SweepSpec:
+        """The spec with another ``fixed.data_dir`` (a setting that may change between runs)."""
+        return replace(self, fixed=replace(self.fixed, data_dir=str(data_dir)))
+
+    def resolved_paths(self, cwd: str | Path) -> SweepSpec:
+        """The spec with ``data_dir`` and mesh-folder scenes made absolute from ``cwd`` (Ray workers run elsewhere)."""
+        cwd = Path(cwd)
+
+        def absolute(scenes: str | None) -> str | None:
+            if scenes is None or scenes == TRIAL_SCENES or not (cwd / scenes).exists():
+                return scenes
+            return str((cwd / scenes).resolve())
+
+        fixed = replace(self.fixed, scenes=absolute(self.fixed.scenes), data_dir=str((cwd / self.fixed.data_dir)))
+        evaluations = tuple(replace(e, scenes=absolute(e.scenes)) for e in self.protocol.evaluations)
+        return replace(self, fixed=fixed, protocol=replace(self.protocol, evaluations=evaluations))
+
+    def comparable(self) -> dict:
+        """The parts of the spec a rerun into the same folder must keep (``fixed`` but ``data_dir``, ``protocol``)."""
+        fixed = {f.name: plain_data(getattr(self.fixed, f.name)) for f in fields(self.fixed) if f.name != "data_dir"}
+        protocol = {f.name: plain_data(getattr(self.protocol, f.name)) for f in fields(self.protocol)}
+        return {"fixed": fixed, "protocol": protocol}
+
+
+def load_spec(path: str | Path) -> SweepSpec:
+    """Read and check a spec file; every value is checked, augment stacks canonicalized.
+
+    Raises
+    ------
+    SpecError
+        Unreadable file, unknown keys, bad values (the message starts with the file name).
+    """
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as error:
+        raise SpecError(f"{path}: cannot read the sweep spec: {error}") from None
+    try:
+        return spec_from_dict(data, str(path))
+    except ConfigError as error:
+        raise SpecError(f"{path}: {error}") from None
+
+
+def spec_from_dict(data: object, path: str | None = None) -> SweepSpec:
+    """A :class:`SweepSpec` from a mapping like a spec file's (module docstring)."""
+    values = checked_keys(data, SweepSpec, SpecError, "sweep spec", extra=())
+    values.pop("path", None)
+    for required in ("name", "fixed", "grids"):
+        if required not in values:
+            raise SpecError(f"sweep spec: missing {required!r}")
+    if not isinstance(values["name"], str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", values["name"]):
+        raise SpecError(f"name: expected letters, digits, '-', '_' or '.', got {values['name']!r}")
+    fixed = FixedSettings(**checked_keys(values["fixed"], FixedSettings, SpecError, "fixed"))
+    protocol = dict(checked_keys(values.get("protocol", {}), Protocol, SpecError, "protocol"))
+    evaluations = protocol.pop("evaluations", None) or {}
+    if not isinstance(evaluations, Mapping):
+        raise SpecError("protocol.evaluations: expected a mapping of name -> {task, scenes, split, ...}")
+    protocol["evaluations"] = tuple(
+        EvaluationSpec(name=name, **checked_keys(spec or {}, EvaluationSpec, SpecError, f"evaluations.{name}"))
+        for name, spec in evaluations.items()
+    )
+    protocol = Protocol(**protocol)
+    grids = values["grids"]
+    if not isinstance(grids, list) or not grids:
+        raise SpecError("grids: expected a non-empty list of grids (name and axis value lists)")
+    spec = SweepSpec(
+        name=values["name"],
+        fixed=fixed,
+        protocol=protocol,
+        grids=tuple(_grid(grid, k, protocol) for k, grid in enumerate(grids)),
+        resources=Resources(**checked_keys(values.get("resources", {}), Resources, SpecError, "resources")),
+        estimate=Estimate(**checked_keys(values.get("estimate", {}), Estimate, SpecError, "estimate")),
+        description=str(values.get("description", "") or "").strip(),
+        path=path,
+    )
+    spec.trials()  # every grid's evaluations exist
+    return spec
+
+
+def _grid(data: object, index: int, protocol: Protocol) -> Grid:
+    from policies.envs.tasks import TASKS
+
+    where = f"grids[{index}]"
+    values = dict(checked_keys(data, Grid, SpecError, where))
+    if not isinstance(values.get("name"), str) or not values["name"]:
+        raise SpecError(f"{where}.name: expected a name")
+    where = f"grids[{values['name']}]"
+    for axis in AXES:
+        if axis in values:
+            items = values[axis] if isinstance(values[axis], list) else [values[axis]]
+            if not items:
+                raise SpecError(f"{where}.{axis}: expected at least one value")
+            values[axis] = tuple(items)
+    grid = Grid(**values)
+    for task in grid.task:
+        if task not in TASKS:
+            raise SpecError(f"{where}.task: unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+        for pedestrians in grid.pedestrians:
+            _integer_value(f"{where}.pedestrians", pedestrians, 0)
+            low = TASKS[task].default_pedestrians
+            if pedestrians < low:
+                raise SpecError(
+                    f"{where}.pedestrians: {pedestrians} for {task}, whose episodes always hold {low} "
+                    f"(its baseline is {low}, not {pedestrians})"
+                )
+    for k in grid.num_train_scenes:
+        _integer_value(f"{where}.num_train_scenes", k, 1)
+    for seed in grid.seed:
+        _integer_value(f"{where}.seed", seed, 0)
+    augments = tuple(_image_stack(f"{where}.augment", a) for a in grid.augment)
+    if grid.evaluations is not None:
+        if not isinstance(grid.evaluations, (list, tuple)):
+            raise SpecError(f"{where}.evaluations: expected a list of names of protocol.evaluations")
+        for name in grid.evaluations:
+            protocol.evaluation(name)
+    evaluations = None if grid.evaluations is None else tuple(grid.evaluations)
+    return replace(grid, augment=augments, evaluations=evaluations)
+
+
+def _image_stack(where: str, spec: object) -> str:
+    """The canonical image augmentation stack of ``spec`` (SpecError for a bad one or one with ``dyn``)."""
+    from augment import AugmentSpecError, parse_stack
+
+    try:
+        stack = parse_stack(spec)
+    except AugmentSpecError as error:
+        raise SpecError(f"{where}: {str(error).splitlines()[0]}") from None
+    if stack.dynamic is not None:
+        raise SpecError(f"{where}: {spec!r} holds 'dyn'; pedestrians are the 'pedestrians' axis")
+    return str(stack)
+
+
+def plain_data(value: object) -> object:
+    """Dataclasses, tuples and mappings as plain YAML data."""
+    if is_dataclass(value):
+        return {k: plain_data(v) for k, v in asdict(value).items()}
+    if isinstance(value, (list, tuple)):
+        return [plain_data(v) for v in value]
+    if isinstance(value, Mapping):
+        return {str(k): plain_data(v) for k, v in value.items()}
+    return value
