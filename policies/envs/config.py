@@ -5,7 +5,10 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, fields, replace
 from typing import NamedTuple
 
+from crowd.orca import PEDESTRIAN_MODELS, OrcaSettings
 from crowd.pedestrians import CrowdSettings
+from policies.envs.challenge import CAMERAS
+from policies.envs.dynamic_robot import SIMS, DynamicRobotSettings
 from policies.envs.episode_source import EPISODE_ORDERS, SCENE_ORDERS
 from policies.envs.interactive import InteractiveSettings
 from policies.envs.tasks import TASKS, TaskSettings
@@ -44,6 +47,8 @@ _NESTED = {
     "crowd": CrowdSettings,
     "world": WorldSettings,
     "interactive": InteractiveSettings,
+    "dynamic": DynamicRobotSettings,
+    "orca": OrcaSettings,
 }
 
 
@@ -111,6 +116,21 @@ class NavEnvConfig:
         "auto", "y" or "z" (``load_scene``).
     scene_scale : float or None
         File units to meters; None detects.
+    sim : str
+        The motion model: "kinematic" (Habitat-like sliding, :mod:`policies.envs.world`; the
+        training default) or "dynamic" (the iGibson-like wheeled robot, :mod:`policies.envs.dynamic_world`).
+    dynamic : DynamicRobotSettings
+        The dynamic robot's body, motors and physics rate (used only by ``sim="dynamic"``).
+    camera : str
+        "config" (``depth``) or "challenge" (the iGibson 2021 camera resized to ``depth``'s size,
+        :mod:`policies.envs.challenge`).
+    depth_noise : float
+        Fraction of the challenge camera's pixels dropped per frame, [0, 1]; 0 (``camera="challenge"`` only).
+    pedestrian_model : str
+        "paper" (back-and-forth walkers, :class:`crowd.Crowd`; the training augmentation) or "orca"
+        (:class:`crowd.orca.OrcaCrowd`, needs pyrvo).
+    orca : OrcaSettings
+        ORCA pedestrians (``pedestrian_model="orca"``).
     """
 
     scenes: tuple = ()
@@ -138,6 +158,12 @@ class NavEnvConfig:
     scene_cache_size: int = 4
     scene_up: str = "auto"
     scene_scale: float | None = None
+    sim: str = "kinematic"
+    dynamic: DynamicRobotSettings = DynamicRobotSettings()
+    camera: str = "config"
+    depth_noise: float = 0.0
+    pedestrian_model: str = "paper"
+    orca: OrcaSettings = OrcaSettings()
 
     def __post_init__(self):
         if isinstance(self.scenes, (str, bytes)) or not all(isinstance(p, str) for p in tuple(self.scenes)):
@@ -153,6 +179,9 @@ class NavEnvConfig:
             ("scene_order", SCENE_ORDERS),
             ("episode_order", EPISODE_ORDERS),
             ("scene_up", ("auto", "y", "z")),
+            ("sim", SIMS),
+            ("camera", CAMERAS),
+            ("pedestrian_model", PEDESTRIAN_MODELS),
         ):
             if getattr(self, name) not in choices:
                 raise NavEnvError(
@@ -175,7 +204,11 @@ class NavEnvConfig:
         _integer("seed", self.seed, 0, 2**64 - 1)
         _integer("episodes_per_scene", self.episodes_per_scene, 1, 10**9)
         _integer("scene_cache_size", self.scene_cache_size, 1, 10**4)
-        for name, low, high, low_open in (("step_seconds", 0, 1, True), ("egomotion_noise", 0, 1, False)):
+        for name, low, high, low_open in (
+            ("step_seconds", 0, 1, True),
+            ("egomotion_noise", 0, 1, False),
+            ("depth_noise", 0, 1, False),
+        ):
             _real(name, getattr(self, name), low, high, low_open)
         check_real("NavEnvConfig", "stop_threshold", self.stop_threshold, 0, 1, NavEnvError, high_open=True)
         if self.scene_scale is not None:

@@ -117,11 +117,22 @@ class NavEnv:
             c.scene_scale,
         )
         self.world = World(c.robot.radius, c.robot.height, c.world)
-        self.objects = None
-        if self.task.movable_objects:
+        self.objects = self.dynamic = None
+        if c.sim == "dynamic":
+            from policies.envs.dynamic_world import DynamicWorld
+
+            self.dynamic = DynamicWorld(c.robot, c.step_seconds, c.dynamic, c.interactive)
+            if self.task.movable_objects:
+                self.objects = self.dynamic
+        elif self.task.movable_objects:
             from policies.envs.push_world import PushWorld
 
             self.objects = PushWorld(c.robot.radius, c.robot.height, c.robot.mass, c.step_seconds, c.interactive)
+        self._view = c.depth
+        if c.camera == "challenge":
+            from policies.envs.challenge import CHALLENGE_CAMERA
+
+            self._view = CHALLENGE_CAMERA
         h, w = c.depth.height, c.depth.width
         self.observation_space = {
             "depth": Box((1, h, w), np.float32, (0.0,), (1.0,)),
@@ -131,15 +142,29 @@ class NavEnv:
         self._counter, self._seed, self._index = -1, int(c.seed), -1
         self._crowd = self._checker = None
         self._push = None  # InteractiveNav: the last step's PushStep
+        self._velocity = (0.0, 0.0)  # the agent's world-frame velocity over the last step, m/s (ORCA's input)
+        self._oracle = None  # SocialNav: the STL oracle's steps
         self._done = True
         self.assets = self.episode = None
 
     def _make_depth(self, scene):
-        if self.config.depth_source == "pybullet":
+        c = self.config
+        settings = c.depth
+        if c.camera == "challenge":
+            from policies.envs.challenge import CHALLENGE_CAMERA
+
+            settings = CHALLENGE_CAMERA
+        if c.depth_source == "pybullet":
             from policies.envs.pybullet_camera import PybulletDepthCamera
 
-            return PybulletDepthCamera(scene, self.config.depth)
-        return DepthSensor(scene, self.config.depth)
+            source = PybulletDepthCamera(scene, settings)
+        else:
+            source = DepthSensor(scene, settings)
+        if c.camera == "challenge":
+            from policies.envs.challenge import ChallengeCamera
+
+            return ChallengeCamera(source, c.depth.width, c.depth.height, c.depth_noise)
+        return source
 
     # ----------------------------------------------------------------- public
     @property
@@ -161,8 +186,8 @@ class NavEnv:
     def close(self) -> None:
         """Release the pybullet clients (the world's, the objects' and any pybullet cameras')."""
         self.world.close()
-        if self.objects is not None:
-            self.objects.close()
+        for physics in {id(w): w for w in (self.objects, self.dynamic) if w is not None}.values():
+            physics.close()
         for assets in self.source.loaded():
             close = getattr(assets.depth, "close", None)
             if close is not None:
@@ -223,16 +248,43 @@ class NavEnv:
             episode_stream_rng(seed, scene_id, index, "egomotion") if self.config.egomotion_noise else None
         )
         count = self._pedestrians
+        c = self.config
+        orca = c.pedestrian_model == "orca"
+        self._velocity = (0.0, 0.0)
         if count:
             if self._crowd is None or self._crowd.navmesh is not navmesh or self._crowd.count != count:
-                c = self.config
-                self._crowd = Crowd(navmesh, count, robot=c.robot, settings=c.crowd)
+                if orca:
+                    from crowd.orca import OrcaCrowd
+
+                    self._crowd = OrcaCrowd(navmesh, count, robot=c.robot, settings=c.crowd, orca=c.orca)
+                else:
+                    self._crowd = Crowd(navmesh, count, robot=c.robot, settings=c.crowd)
                 self._checker = self._crowd.collision_checker()
-            self._crowd.reset(episode_stream_rng(seed, scene_id, index, "pedestrians"), self._position, island)
+            rng = episode_stream_rng(seed, scene_id, index, "pedestrians")
+            if orca:
+                self._crowd.reset(rng, self._position, island, obstacles=proxy.rectangles)
+            else:
+                self._crowd.reset(rng, self._position, island)
             self._checker.update(xy, self._crowd.positions[:, :2])
             self._ped = self._checker.check()
         self._active = self._crowd if count else None
+        self._oracle = None
+        if self.task.name == "socialnav":
+            from policies.envs.challenge import free_space_oracle_steps
+
+            s = self.task.settings
+            if count and orca:
+                found = self._crowd.oracle_steps(episode.goal_position, s.success_radius, s.max_steps, c.step_seconds)
+                self._oracle = s.max_steps if found is None else found
+            else:
+                shortest = episode.geodesic_distance if math.isfinite(episode.geodesic_distance) else geodesic
+                speed = c.robot.max_linear_speed if c.orca.max_speed is None else c.orca.max_speed
+                self._oracle = free_space_oracle_steps(shortest, s.success_radius, speed, c.step_seconds)
+        if hasattr(assets.depth, "rng"):  # the challenge camera's depth noise: a child of the egomotion stream
+            noise = episode_stream_rng(seed, scene_id, index, "egomotion").spawn(1)[0] if c.depth_noise else None
+            assets.depth.rng = noise
         objects = self.objects
+        placement = None
         if objects is not None:
             from policies.envs.interactive import place_objects
 
@@ -248,10 +300,18 @@ class NavEnv:
                 xy,
                 self.config.robot.radius,
             )
-            objects.use(proxy)
-            objects.reset(placement, xy, self._yaw)
+            if objects is not self.dynamic:
+                objects.use(proxy)
+                objects.reset(placement, xy, self._yaw)
             self._push = None
+        if self.dynamic is not None:
+            from policies.envs.dynamic_world import EMPTY_PLACEMENT
+
+            self.dynamic.use(proxy)
+            self.dynamic.reset(EMPTY_PLACEMENT if placement is None else placement, xy, self._yaw)
         self.task.begin(geodesic, episode.geodesic_distance, count, 0 if objects is None else objects.count)
+        if self._oracle is not None:
+            self.task.set_oracle_steps(self._oracle)
         self._previous_action = (0.0, 0.0)
         self._flags = (False, False, False)
         self._geodesic = geodesic
@@ -272,12 +332,23 @@ class NavEnv:
         linear, angular = min(max(linear, -1.0), 1.0), min(max(angular, -1.0), 1.0)
         crowd = self._active
         if crowd is not None:
-            crowd.step(c.step_seconds)
+            if c.pedestrian_model == "orca":
+                crowd.step(c.step_seconds, self._xy, self._velocity)
+            else:
+                crowd.step(c.step_seconds)
         stopped = abs(linear) < c.stop_threshold and abs(angular) < c.stop_threshold
         x0, y0, yaw0 = self._xy[0], self._xy[1], self._yaw
         collided = backward = False
         self._push = None
-        if not stopped:
+        if not stopped and self.dynamic is not None:
+            self._xy, self._yaw, collided, push = self.dynamic.drive(
+                linear * c.robot.max_linear_speed, angular * c.robot.max_angular_speed
+            )
+            if self.objects is not None:
+                self._push = push
+            backward = linear < 0
+            self._integrate(self._xy[0] - x0, self._xy[1] - y0, yaw0, math.remainder(self._yaw - yaw0, 2 * math.pi))
+        elif not stopped:
             turn = angular * c.robot.max_angular_speed * c.step_seconds
             half = 0.5 * turn
             chord = linear * c.robot.max_linear_speed * c.step_seconds * (math.sin(half) / half if half else 1.0)
@@ -291,6 +362,7 @@ class NavEnv:
             backward = linear < 0
             self._integrate(self._xy[0] - x0, self._xy[1] - y0, yaw0, turn)
         x, y = self._xy[0], self._xy[1]
+        self._velocity = ((x - x0) / c.step_seconds, (y - y0) / c.step_seconds)
         z = self.proxy.floor_z(x, y)
         travelled = math.sqrt((x - x0) ** 2 + (y - y0) ** 2 + (z - self._z) ** 2)
         self._z = z
@@ -334,7 +406,7 @@ class NavEnv:
     def _actors(self):
         """The moving actors the camera draws: pedestrians and InteractiveNav's objects (None if neither)."""
         people = self._active.actors() if self._active is not None else None
-        things = None if self.objects is None else self.objects.actors(self._position, self._yaw, self.config.depth)
+        things = None if self.objects is None else self.objects.actors(self._position, self._yaw, self._view)
         if people is None or things is None:
             return people if things is None else things
         return people.merged(things)

@@ -169,25 +169,8 @@ class PushWorld:
             useMaximalCoordinates=True,
         )
         self._static_body(floor)
-        r, h, m = self.agent_radius, self.agent_height, self.robot_mass
-        self._agent_z = 0.5 * (h - _BELOW)
-        self.agent = c.createMultiBody(
-            m,
-            c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=r, height=h + _BELOW),
-            basePosition=[0.0, 0.0, self._agent_z],
-            useMaximalCoordinates=True,
-        )
-        c.setCollisionFilterGroupMask(self.agent, -1, _AGENT, _OBJECT)
-        c.changeDynamics(
-            self.agent,
-            -1,
-            mass=m,
-            lateralFriction=s.agent_friction,
-            linearDamping=0.0,
-            angularDamping=0.0,
-            localInertiaDiagonal=[_TILT_INERTIA, _TILT_INERTIA, 0.5 * m * r * r],
-            activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
-        )
+        self._floor = floor
+        self.agent = self._create_agent()
         self._shapes: dict = {}  # catalog name -> collision shape
         self.proxy: CollisionProxy | None = None
         self._boxes: list[int] = []
@@ -197,6 +180,30 @@ class PushWorld:
         self._orientation = np.zeros((0, 4))
         self._moving = np.zeros(0, dtype=bool)
         self._changed()
+
+    def _create_agent(self) -> int:
+        """The agent's physics body: a dynamic cylinder reaching below the floor (module docstring)."""
+        pybullet, c, s = self._pb, self._client, self.settings
+        r, h, m = self.agent_radius, self.agent_height, self.robot_mass
+        self._agent_z = 0.5 * (h - _BELOW)
+        agent = c.createMultiBody(
+            m,
+            c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=r, height=h + _BELOW),
+            basePosition=[0.0, 0.0, self._agent_z],
+            useMaximalCoordinates=True,
+        )
+        c.setCollisionFilterGroupMask(agent, -1, _AGENT, _OBJECT)
+        c.changeDynamics(
+            agent,
+            -1,
+            mass=m,
+            lateralFriction=s.agent_friction,
+            linearDamping=0.0,
+            angularDamping=0.0,
+            localInertiaDiagonal=[_TILT_INERTIA, _TILT_INERTIA, 0.5 * m * r * r],
+            activationState=pybullet.ACTIVATION_STATE_DISABLE_SLEEPING,
+        )
+        return agent
 
     def _static_body(self, body: int) -> None:
         """The floor and the proxy boxes: static, touched by the objects only, friction ``floor_friction``."""

@@ -359,10 +359,31 @@ class PointNavTask(NavTask):
 
 
 class SocialNavTask(NavTask):
-    """SocialNav: 3 pedestrians at evaluation (the paper), pedestrian metrics (PSC, minimum distance)."""
+    """SocialNav: 3 pedestrians at evaluation (the paper), pedestrian metrics (PSC, minimum distance) and
+    the iGibson 2021 challenge's ``stl`` and ``socialnav_score`` (:mod:`policies.envs.challenge`) once
+    the environment has given the episode's oracle steps (:meth:`set_oracle_steps`)."""
 
     name = "socialnav"
     default_pedestrians = 3
+
+    def begin(self, geodesic: float, episode_geodesic: float, pedestrians: int, objects: int = 0) -> None:
+        super().begin(geodesic, episode_geodesic, pedestrians, objects)
+        self._oracle = None
+
+    def set_oracle_steps(self, steps: int) -> None:
+        """The STL oracle's steps of this episode (iGibson's ``orca_timesteps``), >= 0."""
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 0:
+            raise TaskError(f"{self.name}: oracle steps must be an int >= 0, got {steps!r}")
+        self._oracle = steps
+
+    def metrics(self) -> dict[str, float]:
+        from policies.envs.challenge import socialnav_score, stl
+
+        out = super().metrics()
+        if self._oracle is not None:
+            out["stl"] = stl(out["success"], self._oracle, self._steps)
+            out["socialnav_score"] = socialnav_score(out["stl"], out.get("psc", 1.0))
+        return out
 
 
 class InteractiveNavTask(NavTask):
