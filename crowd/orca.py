@@ -29,7 +29,10 @@ Motion (:meth:`OrcaCrowd.step`, iGibson's ``step``)
   ``backoff_angle_deg`` (135) from its yaw stops, and so does every pedestrian within
   ``neighbor_stop_radius`` (1 m) of it: they stay where they were (in RVO2 too) and count a stop.
   Beyond iGibson: a pedestrian that moved less than ``stall_distance`` (1 mm) counts a stop as
-  well, so one wedged in a gap it cannot pass gets a new goal instead of standing there forever.
+  well, so one wedged in a gap it cannot pass gets a new goal instead of standing there forever;
+  and one whose new position would be within ``2 radius`` of a stopped one stops too (repeated
+  until none is), so stops never make pedestrians overlap (iGibson's did: by up to 14% of their
+  spacing over 100 s with 6-8 pedestrians in a 8 x 6 m room).
 - A waypoint within ``goal_threshold`` (0.3 m) is reached and dropped.
 
 The static scene: RVO2 polygons, one per rectangle of the obstacle boxes the caller passes (the
@@ -362,10 +365,21 @@ class OrcaCrowd(Crowd):
                     stop |= near
             if moved < o.stall_distance:
                 stop[i] = True
+        # ours: one that would end within 2 radius of a stopped one stops too (until none does), so the
+        # stops never make pedestrians overlap (iGibson's did, by up to 14% of their spacing)
+        spacing = 2.0 * o.radius * (1.0 - 1e-6)
+        while stop.any() and not stop.all():
+            end = np.where(stop[:, None], run.xy, new)
+            gaps = np.hypot(*(end[~stop][:, None] - end[stop][None]).transpose(2, 0, 1))
+            crowded = (gaps < spacing).any(axis=1)
+            if not crowded.any():
+                break
+            stop[np.flatnonzero(~stop)[crowded]] = True
         for i, agent in enumerate(run.agents):
             if stop[i]:
                 run.stopped[i] += 1
                 sim.set_agent_position(agent, (float(run.xy[i, 0]), float(run.xy[i, 1])))
+                sim.set_agent_velocity(agent, (0.0, 0.0))
             else:
                 run.stopped[i] = 0
                 run.xy[i] = new[i]
