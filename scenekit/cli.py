@@ -115,9 +115,16 @@ def cmd_info(args) -> int:
     return 0
 
 
+def _floor_option(text: str) -> str:
+    """``--floor``: "all", "each" or a floor index K >= 0 (kept as text)."""
+    if text in ("all", "each") or (text.isdigit() and int(text) >= 0):
+        return text
+    raise argparse.ArgumentTypeError(f"expected all, each or a floor index 0, 1, ..., got {text!r}")
+
+
 def cmd_topdown(args) -> int:
     from scenekit.episodes import EpisodeError, load_episodes
-    from scenekit.topdown import render_topdown
+    from scenekit.topdown import TopdownError, floor_levels, map_size, render_topdown
 
     _, navmesh = _load_navmesh_or_scene(args.target, args)
     start = goal = path = None
@@ -130,10 +137,28 @@ def cmd_topdown(args) -> int:
         ep = matches[0]
         start, goal = ep.start_position, ep.goal_position
         path = navmesh.shortest_path(start, goal)
-    image = render_topdown(navmesh, start=start, goal=goal, path=path, pixels_per_meter=args.pixels_per_meter)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    image.save(args.out)
-    print(f"wrote {args.out} ({image.width}x{image.height})")
+    map_size(navmesh, args.pixels_per_meter, option="--pixels-per-meter")  # before drawing anything
+    levels = floor_levels(navmesh)
+    if args.floor == "each":
+        floors = list(range(len(levels)))
+    elif args.floor == "all":
+        floors = [None]
+    elif int(args.floor) < len(levels):
+        floors = [int(args.floor)]
+    else:
+        found = ", ".join(f"{k} (z {z:.2f} m)" for k, z in enumerate(levels))
+        raise TopdownError(f"--floor {args.floor}: {navmesh.scene_name!r} has {len(levels)} floor(s): {found}")
+    out = Path(args.out)
+    images = {}  # every image drawn before any is written
+    for k in floors:
+        target = out.with_name(f"{out.stem}_floor{k}{out.suffix}") if args.floor == "each" else out
+        images[target] = render_topdown(
+            navmesh, start=start, goal=goal, path=path, pixels_per_meter=args.pixels_per_meter, floor=k
+        )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    for target, image in images.items():
+        image.save(target)
+        print(f"wrote {target} ({image.width}x{image.height})")
     return 0
 
 
@@ -230,7 +255,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output .png")
     p.add_argument("--episodes", default=None, help="episodes .json.gz, with --episode")
     p.add_argument("--episode", default=None, help="episode id to draw (start, goal, shortest path)")
-    p.add_argument("--pixels-per-meter", type=float, default=40.0)
+    p.add_argument(
+        "--pixels-per-meter",
+        type=float,
+        default=40.0,
+        help="map resolution (default 40); the map may have at most 64 Mpixel",
+    )
+    p.add_argument(
+        "--floor",
+        type=_floor_option,
+        default="all",
+        help="K: draw floor K only (0 = lowest); each: one image per floor (OUT_floorK.png); "
+        "all: every floor in one image, the highest on top (default)",
+    )
     _add_agent_options(p)
     _add_scene_options(p)
     p.set_defaults(func=cmd_topdown)
