@@ -21,12 +21,13 @@ per process; CPU processes use gloo).
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 import warnings
 from pathlib import Path
 
-from policies.config import PRESETS
+from policies.config import INT_RANGES, MAX_MINUTES, PRESETS
 from policies.errors import ConfigError, UsageError
 
 PROJECT_PACKAGES = ("policies", "scenekit", "crowd", "augment")
@@ -37,41 +38,67 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
-def _steps(text: str, allow_zero: bool = False) -> int:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of steps (e.g. 5e6), got {text!r}") from None
-    if not (value >= 0 if allow_zero else value > 0) or value == float("inf") or value != int(value):
-        kind = "whole number of steps >= 0" if allow_zero else "positive whole number of steps"
-        raise argparse.ArgumentTypeError(f"expected a {kind}, got {text!r}")
-    return int(value)
+def _bound(value: int) -> str:
+    """``1e12`` for a large power of ten, else the digits (range messages)."""
+    digits = str(value)
+    if value >= 10**6 and digits.strip("0") == "1":
+        return f"1e{len(digits) - 1}"
+    return digits
 
 
-def _steps_or_zero(text: str) -> int:
-    return _steps(text, allow_zero=True)
+def _integer(name: str):
+    """argparse type: an integer in :data:`policies.config.INT_RANGES` ``[name]``."""
+    low, high = INT_RANGES[name]
 
-
-def _int_at_least(low: int):
     def parse(text: str) -> int:
         try:
             value = int(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+            value = None
+        if value is None or not low <= value <= high:
+            raise argparse.ArgumentTypeError(f"expected an integer in [{_bound(low)}, {_bound(high)}], got {text!r}")
         return value
 
     return parse
 
 
-def _positive_float(text: str) -> float:
+def _steps(name: str):
+    """argparse type: whole environment steps, e.g. 5e6, in :data:`policies.config.INT_RANGES` ``[name]``."""
+    low, high = INT_RANGES[name]
+
+    def parse(text: str) -> int:
+        try:
+            value = float(text)
+        except ValueError:
+            value = math.nan
+        if not low <= value <= high or value != int(value):
+            raise argparse.ArgumentTypeError(
+                f"expected a whole number of steps in [{_bound(low)}, {_bound(high)}] (e.g. 5e6), got {text!r}"
+            )
+        return int(value)
+
+    return parse
+
+
+def _stop_probability(text: str) -> float:
+    """argparse type: ``ModelConfig.stop_prob``, a number in [0, 1)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not value > 0:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+        value = math.nan
+    if not 0 <= value < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}")
+    return value
+
+
+def _minutes(text: str) -> float:
+    """argparse type: a time budget in (0, :data:`policies.config.MAX_MINUTES`] minutes."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not 0 < value <= MAX_MINUTES:
+        raise argparse.ArgumentTypeError(f"expected a number of minutes in (0, {_bound(MAX_MINUTES)}], got {text!r}")
     return value
 
 
@@ -85,17 +112,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", help="split of the card / sub-folder (default train)")
     p.add_argument("--augment", help="augmentation spec, e.g. dyn:6+crop, dyn:0-12, cutout, none (default none)")
     p.add_argument("--preset", help=f"model and run preset: {', '.join(PRESETS)} (default cpu)")
-    p.add_argument("--steps", type=_steps, help="environment steps in total, e.g. 5e6 (default: the preset's)")
-    p.add_argument("--envs", type=_int_at_least(1), help="environments per process (cpu 16, paper 8)")
-    p.add_argument("--seed", type=_int_at_least(0), help="run seed (default 0)")
+    p.add_argument(
+        "--steps", type=_steps("total_steps"), help="environment steps in total, e.g. 5e6 (default: the preset's)"
+    )
+    p.add_argument("--envs", type=_integer("num_envs"), help="environments per process (cpu 16, paper 8)")
+    p.add_argument("--seed", type=_integer("seed"), help="run seed (default 0)")
     p.add_argument("--out", help="run folder, e.g. runs/dyn6")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its newest checkpoint")
-    p.add_argument("--num-train-scenes", type=_int_at_least(1), help="train on the first K scenes of the split")
-    p.add_argument("--workers", type=_int_at_least(0), help="environment processes (0: in this process)")
-    p.add_argument("--depth-size", type=_int_at_least(1), help="depth frame side in pixels (cpu 64, paper 128)")
+    p.add_argument(
+        "--num-train-scenes", type=_integer("num_train_scenes"), help="train on the first K scenes of the split"
+    )
+    p.add_argument("--workers", type=_integer("workers"), help="environment processes (0: in this process)")
+    p.add_argument("--depth-size", type=_integer("depth_size"), help="depth frame side in pixels (cpu 64, paper 128)")
     p.add_argument(
         "--threads",
-        type=_int_at_least(1),
+        type=_integer("learner_threads"),
         help="torch threads of the learner (default: cores - workers in rollouts, all in updates)",
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default cpu)")
@@ -108,21 +139,23 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--stop-prob",
-        type=float,
+        type=_stop_probability,
         help="beyond the paper: initial probability of a learned stop action, in (0, 1); 0 = the paper's "
         "stop box only (default: the preset's)",
     )
     p.add_argument(
         "--stop-warmup",
-        type=_steps_or_zero,
+        type=_steps("stop_warmup_steps"),
         help="environment steps before the learned stop is on (default: the preset's)",
     )
-    p.add_argument("--checkpoint-every", type=_int_at_least(1), help="updates between checkpoints (cpu 10, paper 50)")
+    p.add_argument(
+        "--checkpoint-every", type=_integer("checkpoint_every"), help="updates between checkpoints (cpu 10, paper 50)"
+    )
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
     p.add_argument("--data-dir", help="generated scenes and navmesh caches (default runs/data)")
     p.add_argument(
         "--max-minutes",
-        type=_positive_float,
+        type=_minutes,
         help="stop at the first checkpoint after this many minutes (one process only)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -142,24 +175,28 @@ def build_parser() -> argparse.ArgumentParser:
                 help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX",
             )
             p.add_argument("--out", help="output folder (default RUN/eval/SPLIT-CHECKPOINT)")
-            p.add_argument("--plots", type=_int_at_least(0), default=4, help="episodes drawn (default 4)")
-            p.add_argument("--depth-size", type=_int_at_least(36), help="depth frame side of a baseline (default 64)")
+            p.add_argument("--plots", type=_integer("plots"), default=4, help="episodes drawn (default 4)")
+            p.add_argument(
+                "--depth-size", type=_integer("depth_size"), help="depth frame side of a baseline (default 64)"
+            )
             p.add_argument(
                 "--video",
-                type=_int_at_least(0),
+                type=_integer("video"),
                 default=0,
                 help="episodes recorded as MP4 (depth beside the top-down map; GIF without imageio-ffmpeg; default 0)",
             )
         else:
             p.add_argument("target", help="run folder")
             p.add_argument("--on", default="val1", help="split to select on (default val1)")
-        p.add_argument("--episodes", type=_int_at_least(1), default=100, help="episodes (default 100)")
-        p.add_argument("--pedestrians", type=_int_at_least(0), help="pedestrians per episode (default: the task's)")
+        p.add_argument("--episodes", type=_integer("episodes"), default=100, help="episodes (default 100)")
+        p.add_argument(
+            "--pedestrians", type=_integer("pedestrians"), help="pedestrians per episode (default: the task's)"
+        )
         p.add_argument("--task", help="task (default: the run's, pointnav for baselines)")
         p.add_argument("--scenes", help="dataset card or folder (default: the run's; procgen-mini for baselines)")
-        p.add_argument("--seed", type=_int_at_least(0), default=0, help="episode seed (default 0: same for all)")
+        p.add_argument("--seed", type=_integer("seed"), default=0, help="episode seed (default 0: same for all)")
         p.add_argument("--episodes-file", help="Habitat PointNav json.gz to use instead of generated episodes")
-        p.add_argument("--workers", type=_int_at_least(0), default=2, help="evaluation processes (default 2)")
+        p.add_argument("--workers", type=_integer("workers"), default=2, help="evaluation processes (default 2)")
         p.add_argument("--data-dir", help="generated scenes and navmesh caches (default: the run's or runs/data)")
         p.add_argument("--quiet", action="store_true", help="less output")
 
@@ -200,6 +237,7 @@ def run_config_of(args: argparse.Namespace):
         base = read_yaml(stored)
     elif args.config is not None:
         base = read_yaml(args.config)
+    _check_sections(base, stored if args.resume and stored.is_file() else args.config)
     base.pop("resolved", None)
     flags = {
         "task": args.task,
@@ -248,6 +286,23 @@ def run_config_of(args: argparse.Namespace):
     return config
 
 
+SECTIONS = {("train",): "TrainConfig", ("train", "model"): "ModelConfig", ("train", "ppo"): "PPOConfig"}
+"""The nested sections of a run config file, and the settings each holds."""
+
+
+def _check_sections(values: dict, where) -> None:
+    """Each of :data:`SECTIONS` in a config file is a mapping (an empty one, ``train:``, is dropped): merged
+    with the preset's, another value would be lost without a word."""
+    for keys, settings in SECTIONS.items():  # "train" first: its sub-sections are then in a mapping
+        parent = values if len(keys) == 1 else values.get(keys[0], {})
+        if parent.get(keys[-1], {}) is None:
+            del parent[keys[-1]]
+        elif not isinstance(parent.get(keys[-1], {}), dict):
+            raise UsageError(
+                f"{where}: {'.'.join(keys)}: expected a mapping of {settings} settings, got {parent[keys[-1]]!r}"
+            )
+
+
 def check_task(task: str | None) -> None:
     """A task of ``policies.envs.tasks.TASKS`` (or None: the default)."""
     from policies.envs.tasks import TASKS
@@ -287,10 +342,15 @@ def _file_in_the_way(path: Path) -> Path | None:
 
 
 def check_device(device: str) -> None:
+    """``device`` is on this machine: cpu, or cuda[:N] with CUDA and N below its GPU count."""
     import torch
 
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise UsageError(f"--device {device}: CUDA is not available on this machine (use --device cpu)")
+    index = int(device.partition(":")[2] or 0)
+    if device.startswith("cuda") and index >= torch.cuda.device_count():
+        count = torch.cuda.device_count()
+        raise UsageError(f"--device {device}: this machine has {count} CUDA device(s), cuda:0 to cuda:{count - 1}")
 
 
 def cmd_train(args: argparse.Namespace) -> int:

@@ -80,6 +80,41 @@ CUDA GPUs that support it), fp32 elsewhere."""
 OBS_GROUPS = ("depth", "state")
 """Observation groups the policy reads (actor and critic alike), in this order."""
 
+MIN_DEPTH_SIZE = 36
+"""Smallest depth frame side the encoders take (the nature CNN's 8/4/3 kernels), pixels."""
+
+MAX_STEPS = 10**12
+"""Most environment steps a run may take (2000x the paper's 500M; rsl-rl's ETA overflows far beyond)."""
+
+INT_RANGES = {
+    # TrainConfig
+    "total_steps": (1, MAX_STEPS),
+    "num_envs": (1, 1024),
+    "seed": (0, 2**32 - 1),
+    "checkpoint_every": (1, 10**9),
+    "log_interval": (0, 10**9),
+    "stop_warmup_steps": (0, MAX_STEPS),
+    # PPOConfig
+    "num_learning_epochs": (1, 10**4),
+    "num_mini_batches": (1, 1024),
+    "num_steps_per_env": (1, 10**6),
+    # RunConfig
+    "depth_size": (MIN_DEPTH_SIZE, 1024),
+    "workers": (0, 1024),
+    "num_train_scenes": (1, 10**6),
+    "learner_threads": (1, 1024),
+    # policies eval / select (policies.evaluate.request.EvalRequest)
+    "episodes": (1, 10**6),
+    "pedestrians": (0, 100),  # NavEnvConfig.pedestrians' range
+    "plots": (0, 10**6),
+    "video": (0, 10**6),
+}
+"""Accepted ``[low, high]`` of every integer setting, by field name: checked by the settings'
+``__post_init__`` and, naming the option, by the command line (:mod:`policies.cli`)."""
+
+MAX_MINUTES = 10**6
+"""Longest time budget of a run (``policies train --max-minutes``), minutes."""
+
 PRESETS = {
     "cpu": {
         "model": {
@@ -144,13 +179,13 @@ class PPOConfig:
     Attributes
     ----------
     clip_param : ratio clip epsilon, (0, 1), default 0.2.
-    num_learning_epochs : passes over each rollout, >= 1, default 2.
-    num_mini_batches : minibatches per epoch (split by environment), >= 1, default 2.
+    num_learning_epochs : passes over each rollout, in [1, 1e4], default 2.
+    num_mini_batches : minibatches per epoch (split by environment), in [1, 1024], default 2.
     value_loss_coef : value loss weight, >= 0, default 0.5.
     entropy_coef : entropy bonus weight, >= 0, default 0.01.
     learning_rate : Adam step size, > 0, default 2.5e-4.
     max_grad_norm : gradient clipping (whole network), > 0, default 0.2.
-    num_steps_per_env : rollout length in steps per environment, >= 1, default 128.
+    num_steps_per_env : rollout length in steps per environment, in [1, 1e6], default 128.
     gamma : discount per step (0.1 s), [0, 1], default 0.99.
     lam : GAE lambda, [0, 1], default 0.95.
     use_clipped_value_loss : clip the value update like the policy ratio, default True (DD-PPO).
@@ -189,7 +224,7 @@ class PPOConfig:
         _check_types(self)
         _expect(self, "clip_param", 0 < self.clip_param < 1, "a number in (0, 1)")
         for name in ("num_learning_epochs", "num_mini_batches", "num_steps_per_env"):
-            _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
+            _check_range(self, name)
         for name in ("value_loss_coef", "entropy_coef"):
             _expect(self, name, getattr(self, name) >= 0, "a number >= 0")
         for name in ("learning_rate", "max_grad_norm", "desired_kl", "adam_eps"):
@@ -290,18 +325,18 @@ class TrainConfig:
 
     Attributes
     ----------
-    total_steps : environment steps to train for, all environments and processes together, >= 1;
+    total_steps : environment steps to train for, all environments and processes together, in [1, 1e12];
         default 500M (paper). Rounded up to whole updates.
-    num_envs : environments per process, >= 1 and a multiple of ``ppo.num_mini_batches``;
+    num_envs : environments per process, in [1, 1024] and a multiple of ``ppo.num_mini_batches``;
         default 8 (paper: 8 workers per GPU).
-    seed : base seed (weights, augmentation, action noise; environments derive their own), >= 0.
-    out_dir : output folder (config.yaml, tensorboard/, checkpoints/), default "runs/train".
-    checkpoint_every : updates between checkpoints, >= 1, default 50 (the last update always saves).
+    seed : base seed (weights, augmentation, action noise; environments derive their own), in [0, 2^32 - 1].
+    out_dir : output folder (config.yaml, tensorboard/, checkpoints/), not empty, default "runs/train".
+    checkpoint_every : updates between checkpoints, in [1, 1e9], default 50 (the last update always saves).
     device : "cpu", "cuda" or "cuda:N"; under torchrun "cuda" means the process's local GPU.
-    log_interval : updates between rsl-rl's console summaries, >= 0 (0: none; TensorBoard is
+    log_interval : updates between rsl-rl's console summaries, in [0, 1e9] (0: none; TensorBoard is
         written every update), default 10.
     stop_warmup_steps : with a learned stop (``model.stop_prob > 0``), the environment steps before
-        it is on, >= 0, default 0. Until then the stop head neither stops nor learns (the agent
+        it is on, in [0, 1e12], default 0. Until then the stop head neither stops nor learns (the agent
         stops only through the velocities' box, as the paper's), so it is not learned while the
         value of going on is still negative (an untrained agent pays the backward / collision
         penalties, and stopping at once would then look best).
@@ -321,10 +356,9 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         _check_types(self)
-        for name in ("total_steps", "num_envs", "checkpoint_every"):
-            _expect(self, name, getattr(self, name) >= 1, "an int >= 1")
-        for name in ("seed", "log_interval", "stop_warmup_steps"):
-            _expect(self, name, getattr(self, name) >= 0, "an int >= 0")
+        for name in ("total_steps", "num_envs", "checkpoint_every", "seed", "log_interval", "stop_warmup_steps"):
+            _check_range(self, name)
+        _expect(self, "out_dir", bool(self.out_dir), "a folder name")
         _expect(self, "device", re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None, "'cpu', 'cuda' or 'cuda:N'")
         _expect(
             self,
@@ -344,8 +378,8 @@ class TrainConfig:
         """Load from a YAML file holding a (nested) mapping of fields."""
         try:
             data = yaml.safe_load(Path(path).read_text())
-        except (OSError, yaml.YAMLError) as error:
-            raise ConfigError(f"{path}: cannot read a training config: {error}") from None
+        except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+            raise ConfigError(f"{path}: cannot read a training config: {_read_problem(error)}") from None
         try:
             return cls.from_dict({} if data is None else data)
         except ConfigError as error:
@@ -393,7 +427,7 @@ def _from_dict(cls: type, data: object, where: str) -> object:
 
 
 def _check_types(config: object) -> None:
-    """Check (and widen int -> float) every field against its annotation."""
+    """Check (and widen int -> float) every field against its annotation; floats must be finite."""
     hints = typing.get_type_hints(type(config))
     for item in fields(config):
         value, hint = getattr(config, item.name), hints[item.name]
@@ -401,7 +435,9 @@ def _check_types(config: object) -> None:
         if value is None and type(None) in options:
             continue
         kind = next(option for option in options if option is not type(None))
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not (abs(value) < 1e308 and math.isfinite(value)):
+                raise ConfigError(f"{type(config).__name__}.{item.name}: expected a finite number, got {value!r}")
             setattr(config, item.name, float(value))
         elif isinstance(value, bool) != (kind is bool) or not isinstance(value, kind):
             raise ConfigError(
@@ -409,13 +445,15 @@ def _check_types(config: object) -> None:
             )
 
 
+def _check_range(config: object, name: str) -> None:
+    """The int field ``name`` of ``config`` lies in :data:`INT_RANGES` ``[name]``."""
+    low, high = INT_RANGES[name]
+    check_int(type(config).__name__, name, getattr(config, name), low, high, ConfigError)
+
+
 def _expect(config: object, name: str, ok: bool, expected: str) -> None:
     if not ok:
         raise ConfigError(f"{type(config).__name__}.{name}: expected {expected}, got {getattr(config, name)!r}")
-
-
-MIN_DEPTH_SIZE = 36
-"""Smallest depth frame side the encoders take (the nature CNN's 8/4/3 kernels), pixels."""
 
 
 def preset_defaults(preset: str) -> dict:
@@ -439,12 +477,12 @@ class RunConfig:
     task : one of ``policies.envs.tasks.TASKS`` ("pointnav", "socialnav"), default "pointnav".
     scenes : dataset card name / path (``datasets/*.yaml``) or a folder of mesh files.
     split : split of the card (e.g. "train"); for a folder, its sub-folder of that name if present.
-    num_train_scenes : use only the first K scenes of the split (sorted ids), >= 1; None: all.
+    num_train_scenes : use only the first K scenes of the split (sorted ids), in [1, 1e6]; None: all.
     augment : augmentation spec (``augment.parse_stack``); "none" for none.
     preset : "cpu" or "paper" (``ModelConfig.preset``; ``train.model.preset`` must agree).
     depth_size : depth frame side, pixels, 36..1024.
-    workers : environment worker processes, >= 0 (0: environments step in the learner process).
-    learner_threads : torch intra-op threads of the learner process in both phases, >= 1; None: the
+    workers : environment worker processes, in [0, 1024] (0: environments step in the learner process).
+    learner_threads : torch intra-op threads of the learner process in both phases, in [1, 1024]; None: the
         cores the workers leave (at least 1) during rollouts and every core during updates
         (:class:`policies.train.loop.PhaseThreads`).
     data_dir : folder of generated scenes (``DATA/<card>/``) and navmesh caches.
@@ -477,14 +515,17 @@ class RunConfig:
         for name in ("scenes", "split", "augment", "data_dir"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ConfigError(f"RunConfig.{name}: expected a non-empty string, got {getattr(self, name)!r}")
-        check_int("RunConfig", "depth_size", self.depth_size, MIN_DEPTH_SIZE, 1024, ConfigError)
-        check_int("RunConfig", "workers", self.workers, 0, 1024, ConfigError)
-        if self.num_train_scenes is not None:
-            check_int("RunConfig", "num_train_scenes", self.num_train_scenes, 1, 10**6, ConfigError)
-        if self.learner_threads is not None:
-            check_int("RunConfig", "learner_threads", self.learner_threads, 1, 1024, ConfigError)
+        for name in ("depth_size", "workers", "num_train_scenes", "learner_threads"):
+            if getattr(self, name) is not None or name in ("depth_size", "workers"):
+                _check_range(self, name)
         stack = self.augment_stack()
         self.augment = str(stack)
+        most = INT_RANGES["pedestrians"][1]
+        if stack.dynamic is not None and stack.dynamic.peak > most:
+            raise ConfigError(
+                f"augment {self.augment!r}: at most {most} pedestrians an episode (NavEnvConfig.pedestrians), "
+                f"got up to {stack.dynamic.peak}"
+            )
         seen = stack.image.output_shape((1, self.depth_size, self.depth_size))[1:]
         if min(seen) < MIN_DEPTH_SIZE:
             raise ConfigError(
@@ -576,13 +617,23 @@ def read_yaml(path: str | Path) -> dict:
     """A YAML mapping from ``path`` (ConfigError naming the file when missing or not a mapping)."""
     try:
         data = yaml.safe_load(Path(path).read_text())
-    except (OSError, yaml.YAMLError) as error:
-        raise ConfigError(f"{path}: cannot read the config: {error}") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
+        raise ConfigError(f"{path}: cannot read the config: {_read_problem(error)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of run config keys, got {type(data).__name__}")
     return data
+
+
+def _read_problem(error: Exception) -> str:
+    """One line on why a YAML file could not be read (PyYAML's own message spans several)."""
+    if isinstance(error, UnicodeDecodeError):
+        return f"not a text file (byte {error.start} is no UTF-8)"
+    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
+    if problem and mark is not None:
+        return f"bad YAML: {problem} at line {mark.line + 1}, column {mark.column + 1}"
+    return " ".join(str(error).split())
 
 
 def merge(base: Mapping, overrides: Mapping) -> dict:

@@ -13,12 +13,13 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from policies.config import RunConfig
+from policies.config import INT_RANGES, RunConfig
 from policies.envs.scenes import resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError, UsageError
 from policies.evaluate.episodes import BASELINES
 from policies.train.checkpoints import CHECKPOINT_NAME, checkpoints, latest_checkpoint
+from scenekit.settings import check_int
 
 __all__ = ["EvalRequest", "check_checkpoint", "pick_checkpoint", "read_selected", "resolve_run"]
 
@@ -58,7 +59,8 @@ def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
 
 @dataclass
 class EvalRequest:
-    """One evaluation (or selection) as asked for; every field checked by :meth:`from_args`."""
+    """One evaluation (or selection) as asked for; every field checked by :meth:`from_args`, the integers
+    against :data:`policies.config.INT_RANGES` (ConfigError)."""
 
     kind: str
     split: str
@@ -79,6 +81,12 @@ class EvalRequest:
     run: RunConfig | None = None
     quiet: bool = False
     note: str = ""
+
+    def __post_init__(self) -> None:
+        for name in ("episodes", "pedestrians", "seed", "workers", "plots", "video", "depth_size"):
+            if getattr(self, name) is not None or name != "pedestrians":
+                low, high = INT_RANGES[name]
+                check_int("EvalRequest", name, getattr(self, name), low, high, ConfigError)
 
     @classmethod
     def from_args(cls, args, select: bool) -> EvalRequest:
@@ -107,8 +115,8 @@ class EvalRequest:
         depth = getattr(args, "depth_size", None)
         if run is not None and depth is not None and depth != run.depth_size:
             raise UsageError(f"--depth-size {depth}: the run was trained on {run.depth_size} px frames")
-        if args.episodes_file is not None and not Path(args.episodes_file).is_file():
-            raise UsageError(f"--episodes-file {args.episodes_file}: no such file")
+        if args.episodes_file is not None:
+            check_episodes_file(args.episodes_file)
         if run is not None:  # the last check (torch), before any scene or episode: a corrupt one is named
             for path in checkpoints(run_dir) if select else [checkpoint]:
                 check_checkpoint(path, run)
@@ -152,6 +160,20 @@ class EvalRequest:
             quiet=args.quiet,
             note=note,
         )
+
+
+def check_episodes_file(path: str | Path) -> None:
+    """Raise :class:`UsageError` unless ``path`` is a readable Habitat PointNav episodes file with episodes."""
+    from scenekit.episodes import EpisodeError, load_episodes
+
+    if not Path(path).is_file():
+        raise UsageError(f"--episodes-file {path}: no such file")
+    try:
+        episodes = load_episodes(path)
+    except EpisodeError as error:
+        raise UsageError(f"--episodes-file {error}") from None
+    if not episodes:
+        raise UsageError(f"--episodes-file {path}: holds no episodes")
 
 
 def check_checkpoint(path: str | Path, run: RunConfig) -> None:

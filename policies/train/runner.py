@@ -25,7 +25,7 @@ from typing import Callable, Mapping, Sequence
 import torch
 from rsl_rl.env import VecEnv
 
-from policies.config import RunConfig, TrainConfig
+from policies.config import MAX_MINUTES, RunConfig, TrainConfig
 from policies.envs.scenes import SceneSet, nav_env_config, prepare_scenes, resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
@@ -41,6 +41,7 @@ from policies.train.checkpoints import (
 from policies.train.distributed import Distributed
 from policies.train.loop import IterationCallback, NavRunner, PhaseThreads, build_runner
 from scenekit.seeding import augment_seed, derive_seed, environment_seed
+from scenekit.settings import check_real
 
 __all__ = ["build_training_env", "checkpoint_path", "latest_checkpoint", "resume_checkpoint", "run_training", "train"]
 
@@ -143,8 +144,8 @@ def run_training(
     resume : continue from the newest checkpoint in ``config.train.out_dir`` (from scratch if none).
     make_env : ``make_env(config, scenes, pedestrians) -> VecEnv`` instead of the real environments
         (tests: the fake env); None builds :func:`build_training_env`.
-    max_minutes : stop at the first checkpoint written this many minutes after the start (one process
-        only: under torchrun the processes could stop at different updates).
+    max_minutes : stop at the first checkpoint written this many minutes after the start, in (0, 1e6]
+        (one process only: under torchrun the processes could stop at different updates).
     progress : show progress bars.
     command : the command line, recorded in ``config.yaml``.
 
@@ -156,6 +157,8 @@ def run_training(
     dist = Distributed.from_env()
     if max_minutes is not None and dist.is_distributed:
         raise ConfigError("max_minutes: not supported under torchrun (processes must stop together); give steps")
+    if max_minutes is not None:
+        check_real("run_training", "max_minutes", max_minutes, 0, MAX_MINUTES, ConfigError, low_open=True)
     out = Path(config.train.out_dir)
     scenes = resolve_scenes(config.scenes, config.split, config.data_dir, config.num_train_scenes)
     start = resume_checkpoint(out, resume)  # before any heavy work

@@ -10,6 +10,7 @@ folders or files, and numeric options out of range. Each case runs on a fresh co
 from __future__ import annotations
 
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
@@ -58,6 +59,15 @@ def random_bytes(name: str):
 def tensor_file(name: str):
     def spoil(run: Path, tmp: Path) -> None:
         torch.save(torch.zeros(3), run / "checkpoints" / name)
+
+    return spoil
+
+
+def torchscript_file(name: str):
+    def spoil(run: Path, tmp: Path) -> None:  # e.g. what `policies export` wrote
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit's
+            torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), run / "checkpoints" / name)
 
     return spoil
 
@@ -183,6 +193,203 @@ CASES = [
         ["export", "{run}", "--format", "onnx", "--out", "{tmp}/afile/policy.onnx"],
         ["--out {tmp}/afile/policy.onnx: lies inside {tmp}/afile, which is a file"],
         A_FILE,
+    ),
+]
+
+
+# 4. every numeric option, out of its range or no number: the message names the option and the range
+NUMERIC_OPTIONS = {
+    # command: {option: (accepted range as printed, bad values)}
+    "train": {
+        "--steps": ("[1, 1e12]", ["0", "-5", "1e30", "2.5", "nan", "inf", "many"]),
+        "--envs": ("[1, 1024]", ["0", "100000", "2.5", "nan"]),
+        "--seed": ("[0, 4294967295]", ["-1", "99999999999999999999999", "inf"]),
+        "--num-train-scenes": ("[1, 1e6]", ["0", "-3", "1e9"]),
+        "--workers": ("[0, 1024]", ["-1", "5000", "two"]),
+        "--depth-size": ("[36, 1024]", ["0", "20", "5000", "64.5"]),
+        "--threads": ("[1, 1024]", ["0", "-2", "nan"]),
+        "--checkpoint-every": ("[1, 1e9]", ["0", "1e10", "inf"]),
+        "--stop-warmup": ("[0, 1e12]", ["-1", "1e40", "nan"]),
+        "--stop-prob": ("[0, 1)", ["1", "-0.1", "nan", "inf"]),
+        "--max-minutes": ("(0, 1e6]", ["0", "-1", "inf", "nan"]),
+    },
+    "eval": {
+        "--episodes": ("[1, 1e6]", ["0", "-1", "1e7", "nan"]),
+        "--pedestrians": ("[0, 100]", ["-2", "101"]),
+        "--seed": ("[0, 4294967295]", ["-1", "4294967296"]),
+        "--workers": ("[0, 1024]", ["-1", "2000"]),
+        "--plots": ("[0, 1e6]", ["-1", "1.5"]),
+        "--video": ("[0, 1e6]", ["-1", "1e3"]),
+        "--depth-size": ("[36, 1024]", ["35", "2048"]),
+    },
+    "select": {
+        "--episodes": ("[1, 1e6]", ["0"]),
+        "--pedestrians": ("[0, 100]", ["1000"]),
+        "--seed": ("[0, 4294967295]", ["-1"]),
+        "--workers": ("[0, 1024]", ["-1"]),
+    },
+}
+TARGETS = {"train": ["train", "--out", "{tmp}/new"], "eval": ["eval", "{run}"], "select": ["select", "{run}"]}
+CASES += [
+    Case(
+        f"{command}{option}={value}",
+        [*TARGETS[command], f"{option}={value}"],
+        [f"argument {option}: expected", f" in {accepted}", repr(value)],
+    )
+    for command, options in NUMERIC_OPTIONS.items()
+    for option, (accepted, values) in options.items()
+    for value in values
+]
+
+# 4. and 5. config files: unknown keys listed with the valid ones, values out of range, not a mapping
+CONFIG = ["train", "--out", "{tmp}/new", "--config", "{tmp}/run.yaml"]
+CASES += [
+    Case(
+        "config-unknown-key",
+        CONFIG,
+        ["RunConfig: unknown key(s) ['num_env']; valid keys: ['train', 'task'"],
+        write("run.yaml", "num_env: 4\n"),
+    ),
+    Case(
+        "config-unknown-nested-key",
+        CONFIG,
+        ["TrainConfig.ppo: unknown key(s) ['clip']; valid keys: ['clip_param'"],
+        write("run.yaml", "train: {ppo: {clip: 0.1}}\n"),
+    ),
+    Case(
+        "config-steps-out-of-range",
+        CONFIG,
+        ["TrainConfig.total_steps: expected an int in [1, 1000000000000], got 10000000000000000000000"],
+        write("run.yaml", "train: {total_steps: 10000000000000000000000}\n"),
+    ),
+    Case(
+        "config-seed-out-of-range",
+        CONFIG,
+        ["TrainConfig.seed: expected an int in [0, 4294967295], got -3"],
+        write("run.yaml", "train: {seed: -3}\n"),
+    ),
+    Case(
+        "config-infinite-learning-rate",
+        CONFIG,
+        ["PPOConfig.learning_rate: expected a finite number, got inf"],
+        write("run.yaml", "train: {ppo: {learning_rate: .inf}}\n"),
+    ),
+    Case(
+        "config-nan-init-std",
+        CONFIG,
+        ["ModelConfig.init_std: expected a finite number, got nan"],
+        write("run.yaml", "train: {model: {init_std: .nan}}\n"),
+    ),
+    Case(
+        "config-rollout-too-long",
+        CONFIG,
+        ["PPOConfig.num_steps_per_env: expected an int in [1, 1000000]"],
+        write("run.yaml", "train: {ppo: {num_steps_per_env: 10000000}}\n"),
+    ),
+    Case(
+        "config-a-list",
+        CONFIG,
+        ["{tmp}/run.yaml: expected a mapping of run config keys, got list"],
+        write("run.yaml", "- task\n- pointnav\n"),
+    ),
+    Case(
+        "config-train-not-a-mapping",
+        CONFIG,
+        ["{tmp}/run.yaml: train: expected a mapping of TrainConfig settings, got 5"],
+        write("run.yaml", "train: 5\n"),
+    ),
+    Case(
+        "config-model-not-a-mapping",
+        [*CONFIG, "--preset", "cpu"],
+        ["{tmp}/run.yaml: train.model: expected a mapping of ModelConfig settings, got 'small'"],
+        write("run.yaml", "train: {model: small}\n"),
+    ),
+    Case(
+        "config-depth-size-a-string",
+        CONFIG,
+        ["RunConfig.depth_size: expected an int in [36, 1024], got '64'"],
+        write("run.yaml", 'depth_size: "64"\n'),
+    ),
+    Case(
+        "config-bad-yaml-in-one-line",
+        CONFIG,
+        ["{tmp}/run.yaml: cannot read the config: bad YAML: expected ',' or ']'", "at line 2, column 1"],
+        write("run.yaml", "train: [1, 2\n"),
+    ),
+    Case(
+        "config-binary",
+        CONFIG,
+        ["{tmp}/run.yaml: cannot read the config: not a text file"],
+        lambda run, tmp: (tmp / "run.yaml").write_bytes(b"\x89PNG\r\n\x1a\n\xb3\xff"),
+    ),
+    Case("config-a-folder", [*CONFIG[:-1], "{tmp}"], ["{tmp}: cannot read the config: [Errno 21] Is a directory"]),
+    Case(
+        "stored-config-yaml-garbage",
+        ["eval", "{run}", *EVAL],
+        ["{run}/config.yaml: cannot read the config: bad YAML"],
+        write("run/config.yaml", "task: [pointnav\n"),
+    ),
+    Case(
+        "stored-config-yaml-unknown-key",
+        ["export", "{run}", "--format", "torchscript", "--out", "{tmp}/p.pt"],
+        ["{run}/config.yaml: RunConfig: unknown key(s) ['colour']"],
+        lambda run, tmp: (run / "config.yaml").write_text((run / "config.yaml").read_text() + "colour: red\n"),
+    ),
+]
+
+# 5. what a new user types: unknown names, bad augment specs, files of the wrong kind
+CASES += [
+    Case("train-unknown-task", ["train", "--out", "{tmp}/new", "--task", "objectnav"], ["unknown task 'objectnav'"]),
+    Case("eval-unknown-task", ["eval", "{run}", "--task", "Pointnav", *EVAL], ["unknown task 'Pointnav'; valid tasks"]),
+    Case(
+        "train-unknown-scenes",
+        ["train", "--out", "{tmp}/new", "--scenes", "gibson"],
+        ["--scenes 'gibson': no such folder or dataset card"],
+    ),
+    Case("eval-unknown-split", ["eval", "{run}", "--split", "test", *EVAL], ["no split 'test'"]),
+    Case(
+        "augment-too-many-pedestrians",
+        ["train", "--out", "{tmp}/new", "--augment", "dyn:999"],
+        ["augment 'dyn:999': at most 100 pedestrians an episode", "got up to 999"],
+    ),
+    Case(
+        "augment-curriculum-too-many-pedestrians",
+        ["train", "--out", "{tmp}/new", "--augment", "dyn:0-500+crop"],
+        ["at most 100 pedestrians", "got up to 500"],
+    ),
+    Case("augment-trailing-plus", ["train", "--out", "{tmp}/new", "--augment", "dyn:6+"], ["is an empty part"]),
+    Case("augment-crop-of-2", ["train", "--out", "{tmp}/new", "--augment", "crop:2"], ["'crop:2' has a bad fraction"]),
+    Case("augment-nan-crop", ["train", "--out", "{tmp}/new", "--augment", "crop:nan"], ["'crop:nan' needs a fraction"]),
+    Case("augment-twice", ["train", "--out", "{tmp}/new", "--augment", "crop+crop"], ["repeats 'crop'"]),
+    Case(
+        "augment-reversed-cutout",
+        ["train", "--out", "{tmp}/new", "--augment", "cutout:0.5-0.1"],
+        ["has a bad area range"],
+    ),
+    Case(
+        "episodes-file-not-episodes",
+        ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", *EVAL],
+        ["--episodes-file {tmp}/episodes.json.gz: not a Habitat episodes file"],
+        write("episodes.json.gz", "not gzip, not json\n"),
+    ),
+    Case(
+        "eval-a-torchscript-export-as-checkpoint",
+        ["eval", "{run}/checkpoints/model_0003.pt", *EVAL],
+        ["{run}/checkpoints/model_0003.pt: corrupt or unreadable checkpoint"],
+        torchscript_file("model_0003.pt"),
+    ),
+    Case(
+        "eval-a-checkpoint-of-another-model",
+        ["eval", "{run}", *EVAL],
+        [CKPT2 + ": checkpoint does not fit the run's model"],
+        lambda run, tmp: (run / "config.yaml").write_text(
+            (run / "config.yaml").read_text().replace("rnn_hidden_dim: 16", "rnn_hidden_dim: 24")
+        ),
+    ),
+    Case(
+        "export-onnx-to-a-folder",
+        ["export", "{run}", "--format", "onnx", "--out", "{tmp}"],
+        ["--out {tmp}: is a folder"],
     ),
 ]
 

@@ -3,6 +3,7 @@
 import csv
 import json
 import math
+import re
 import shutil
 
 import numpy as np
@@ -219,6 +220,34 @@ def test_bad_run_config_values_fail_naming_the_field(tmp_path, change, message):
     data = tiny_run(tmp_path).to_dict()
     data.update(change)
     with pytest.raises(ConfigError, match=message):
+        RunConfig.from_dict(data)
+
+
+@pytest.mark.parametrize(
+    "change, message",
+    [
+        ({"episodes": 0}, "EvalRequest.episodes: expected an int in [1, 1000000], got 0"),
+        ({"pedestrians": 101}, "EvalRequest.pedestrians: expected an int in [0, 100], got 101"),
+        ({"seed": 2**32}, "EvalRequest.seed: expected an int in [0, 4294967295], got 4294967296"),
+        ({"workers": -1}, "EvalRequest.workers: expected an int in [0, 1024], got -1"),
+        ({"video": -1}, "EvalRequest.video: expected an int in [0, 1000000], got -1"),
+        ({"depth_size": 20}, "EvalRequest.depth_size: expected an int in [36, 1024], got 20"),
+        ({"plots": 1.5}, "EvalRequest.plots: expected an int in [0, 1000000], got 1.5"),
+    ],
+)
+def test_an_evaluation_request_refuses_integers_out_of_range_naming_them(change, message):
+    from policies.evaluate.request import EvalRequest
+
+    fields = {"kind": "random", "split": "val", "scenes": "procgen-mini", "data_dir": "d", "task": "pointnav"}
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        EvalRequest(**fields, **{"depth_size": 64, "out_dir": "o", **change})
+
+
+@pytest.mark.parametrize("augment, peak", [("dyn:101", 101), ("dyn:0-500+crop", 500)])
+def test_an_augmentation_with_more_pedestrians_than_an_episode_takes_is_refused(tmp_path, augment, peak):
+    data = tiny_run(tmp_path).to_dict()
+    data["augment"] = augment
+    with pytest.raises(ConfigError, match=f"at most 100 pedestrians an episode .*got up to {peak}"):
         RunConfig.from_dict(data)
 
 

@@ -2,6 +2,7 @@
 
 import math
 import os
+import re
 import socket
 import subprocess
 import sys
@@ -14,7 +15,7 @@ import yaml
 from rsl_rl.utils import resolve_callable
 
 from augment import Crop, Cutout
-from policies.config import ModelConfig, PPOConfig, TrainConfig
+from policies.config import INT_RANGES, ModelConfig, PPOConfig, TrainConfig
 from policies.envs.fake import FakeNavVecEnv
 from policies.errors import CheckpointError, ConfigError
 from policies.train import (
@@ -114,6 +115,36 @@ def test_bad_values_fail_naming_field_value_and_expectation(data, message):
     with pytest.raises(ConfigError) as error:
         TrainConfig.from_dict(data)
     assert message in str(error.value)
+
+
+TRAIN_INTEGERS = ["total_steps", "num_envs", "seed", "checkpoint_every", "log_interval", "stop_warmup_steps"]
+PPO_INTEGERS = ["num_learning_epochs", "num_mini_batches", "num_steps_per_env"]
+
+
+@pytest.mark.parametrize("side", ["below", "above"])
+@pytest.mark.parametrize("name", TRAIN_INTEGERS + [f"ppo.{name}" for name in PPO_INTEGERS])
+def test_every_integer_setting_outside_its_range_is_refused_naming_it_and_the_range(name, side):
+    field = name.removeprefix("ppo.")
+    low, high = INT_RANGES[field]
+    value = low - 1 if side == "below" else high + 1
+    data = {"ppo": {field: value}} if name.startswith("ppo.") else {field: value}
+    owner = "PPOConfig" if name.startswith("ppo.") else "TrainConfig"
+    with pytest.raises(
+        ConfigError, match=re.escape(f"{owner}.{field}: expected an int in [{low}, {high}], got {value}")
+    ):
+        TrainConfig.from_dict(data)
+    assert INT_RANGES["total_steps"] == (1, 10**12)  # the bound rsl-rl's logger needs (issue 16: 1e30 crashed it)
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf, 10**400])
+@pytest.mark.parametrize(
+    "section, field",
+    [("ppo", "learning_rate"), ("ppo", "gamma"), ("ppo", "entropy_coef"), ("model", "init_std"), ("model", "aux_coef")],
+)
+def test_no_number_setting_takes_nan_or_inf(section, field, value):
+    owner = {"ppo": "PPOConfig", "model": "ModelConfig"}[section]
+    with pytest.raises(ConfigError, match=rf"{owner}\.{field}: expected a finite number"):
+        TrainConfig.from_dict({section: {field: value}})
 
 
 def test_yaml_round_trip_keeps_every_field(tmp_path):
