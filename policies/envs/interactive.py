@@ -29,8 +29,21 @@ name                   shape     size, m                    mass kg
 ``wood_block``         box       0.085 x 0.085 x 0.200      0.729
 =====================  ========  =========================  =======
 
+These are :data:`CLUTTER`, the default draw. :data:`HEAVY` adds objects the challenge's robot cannot
+push (its wheels push with at most about 53 N, ``policies.envs.dynamic_robot``; these need 70-120 N
+against the floor's 0.4 friction), for the challenge's mix of light and heavy obstacles
+(:data:`CHALLENGE_OBJECTS`, ``InteractiveSettings.challenge()``):
+
+=====================  ========  =========================  =======
+``paint_bucket``       cylinder  0.300 dia x 0.360          25.0
+``water_pack``         box       0.400 x 0.270 x 0.300      18.0
+``book_crate``         box       0.450 x 0.330 x 0.300      30.0
+=====================  ========  =========================  =======
+
 Placement (:func:`place_objects`), seeded by the episode's "objects" random stream
 ----------------------------------------------------------------------------------
+``placement="filter"`` (the default, what training has used):
+
 1. ``count = int(geodesic / spacing)`` candidates (iGibson: one object per 0.5 m of geodesic), at arc
    lengths ``spacing * k``, k = 1..count, along the navmesh's shortest path from start to goal
    (:func:`points_along`; the last one at most at the goal).
@@ -43,6 +56,13 @@ Placement (:func:`place_objects`), seeded by the episode's "objects" random stre
 4. Kept only where it fits (what iGibson's ``test_valid_position`` checks): its footprint circle
    (:attr:`ObjectKind.footprint`) at least ``clearance`` (1 cm) from the agent's start disc and
    from every object kept before it.
+
+``placement="retry"`` (iGibson's ``reset_interactive_objects``, the challenge's density): the same
+``count`` objects, their kinds drawn first (all at once, as above); then object by object up to
+``max_tries`` (100) tries, each drawing a point at a uniform arc length of the shortest path, the
+jitter (x, y) and the yaw, kept at the first try that passes stages 3 and 4. iGibson lands an object
+whose 100 tries all failed where the last one put it, overlapping; here it is left out (counted in
+``overlapping``), so every kept object is clear of the others, the agent and the static scene.
 
 Same seed, same episode -> the same objects and poses, bit for bit.
 """
@@ -62,6 +82,10 @@ __all__ = [
     "InteractiveError",
     "ObjectKind",
     "CATALOG",
+    "CLUTTER",
+    "HEAVY",
+    "CHALLENGE_OBJECTS",
+    "PLACEMENTS",
     "InteractiveSettings",
     "Placement",
     "points_along",
@@ -132,8 +156,19 @@ CATALOG = {
         _cylinder("bowl", 0.159, 0.053, 0.147),
         _cylinder("mug", 0.080, 0.082, 0.118),
         _box("wood_block", 0.085, 0.085, 0.200, 0.729),
+        _cylinder("paint_bucket", 0.300, 0.360, 25.0),
+        _box("water_pack", 0.400, 0.270, 0.300, 18.0),
+        _box("book_crate", 0.450, 0.330, 0.300, 30.0),
     )
 }
+#: The heavy objects (module docstring): the challenge's robot cannot push them.
+HEAVY = ("paint_bucket", "water_pack", "book_crate")
+#: The YCB-like clutter, light enough to push: the default draw.
+CLUTTER = tuple(name for name in CATALOG if name not in HEAVY)
+#: The challenge's mix (``InteractiveSettings.challenge()``): the clutter and the heavy objects.
+CHALLENGE_OBJECTS = CLUTTER + HEAVY
+#: ``InteractiveSettings.placement`` values (module docstring).
+PLACEMENTS = ("filter", "retry")
 
 
 @dataclass(frozen=True)
@@ -149,7 +184,11 @@ class InteractiveSettings:
         Each object's offset from its path point, uniform in [-jitter, jitter] in x and in y,
         meters, [0, 5]; 0.5 (iGibson).
     objects : tuple of str
-        Catalog names drawn from (uniformly, with replacement); default the whole :data:`CATALOG`.
+        Catalog names drawn from (uniformly, with replacement); default :data:`CLUTTER`.
+    placement : str
+        "filter" (one try per candidate) or "retry" (iGibson's retries), module docstring; "filter".
+    max_tries : int
+        Tries per object with ``placement="retry"``, 1..10000; 100 (iGibson).
     clearance : float
         Smallest gap between footprints at placement (objects, the agent's start), meters, [0, 1]; 0.01.
     substeps : int
@@ -174,7 +213,7 @@ class InteractiveSettings:
 
     spacing: float = 0.5
     jitter: float = 0.5
-    objects: tuple = tuple(CATALOG)
+    objects: tuple = CLUTTER
     clearance: float = 0.01
     substeps: int = 6
     solver_iterations: int = 10
@@ -183,6 +222,8 @@ class InteractiveSettings:
     object_friction: float = 0.8
     agent_friction: float = 0.5
     freeze_at_rest: bool = True
+    placement: str = "filter"
+    max_tries: int = 100
 
     def __post_init__(self):
         for name, low, high, low_open in (
@@ -198,8 +239,12 @@ class InteractiveSettings:
                 "InteractiveSettings", name, getattr(self, name), low, high, InteractiveError, low_open=low_open
             )
             object.__setattr__(self, name, value)
-        for name, low, high in (("substeps", 1, 100), ("solver_iterations", 1, 200)):
+        for name, low, high in (("substeps", 1, 100), ("solver_iterations", 1, 200), ("max_tries", 1, 10_000)):
             check_int("InteractiveSettings", name, getattr(self, name), low, high, InteractiveError)
+        if self.placement not in PLACEMENTS:
+            raise InteractiveError(
+                f"InteractiveSettings.placement must be one of {', '.join(PLACEMENTS)}; got {self.placement!r}"
+            )
         if isinstance(self.objects, str) or not isinstance(self.objects, (tuple, list)) or not self.objects:
             raise InteractiveError(
                 f"InteractiveSettings.objects must be a non-empty list of catalog names, "
@@ -215,6 +260,11 @@ class InteractiveSettings:
             raise InteractiveError(
                 f"InteractiveSettings.freeze_at_rest must be True or False, got {self.freeze_at_rest!r}"
             )
+
+    @classmethod
+    def challenge(cls, **changes) -> "InteractiveSettings":
+        """The iGibson 2021 challenge's objects: iGibson's placement retries and light and heavy objects."""
+        return cls(**{"placement": "retry", "objects": CHALLENGE_OBJECTS, **changes})
 
     @classmethod
     def from_dict(cls, values: dict) -> "InteractiveSettings":
@@ -321,6 +371,8 @@ def place_objects(
     if count == 0:
         return Placement((), np.zeros((0, 2)), np.zeros(0), np.zeros(0, dtype=np.int64), 0, 0, 0)
     path = navmesh.shortest_path(start, goal)
+    if settings.placement == "retry":
+        return _place_retrying(navmesh, path, island, count, rng, settings, agent_xy, agent_radius)
     points = points_along(path, settings.spacing * np.arange(1, count + 1))
     kinds = rng.integers(len(settings.objects), size=count)
     offsets = rng.uniform(-settings.jitter, settings.jitter, size=(count, 2))
@@ -352,6 +404,59 @@ def place_objects(
         index,
         count,
         int(count - on_island.sum()),
+        overlapping,
+    )
+
+
+def _place_retrying(navmesh, path, island, count, rng, settings, agent_xy, agent_radius) -> Placement:
+    """iGibson's placement: up to ``max_tries`` tries per object (module docstring, ``placement="retry"``).
+
+    A try is navigable when its centre lies on the island and, for an object wider than the agent
+    (the island is the navmesh eroded by the agent radius), so do 8 points around it at the excess
+    of its footprint over the agent radius: the object stays clear of the static scene.
+    """
+    path = np.asarray(path, dtype=np.float64)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum()) if len(path) > 1 else 0.0
+    kinds = rng.integers(len(settings.objects), size=count)
+    ring = np.stack([np.cos(np.arange(8) * math.pi / 4), np.sin(np.arange(8) * math.pi / 4)], axis=1)
+    ax, ay = float(agent_xy[0]), float(agent_xy[1])
+    kept, xy, yaw, radii = [], [], [], []
+    off_navmesh = overlapping = 0
+    for k in range(count):
+        kind = CATALOG[settings.objects[kinds[k]]]
+        radius, excess = kind.footprint, max(kind.footprint - agent_radius, 0.0)
+        placed, navigable = False, False
+        for _ in range(settings.max_tries):
+            point = points_along(path, [rng.uniform(0.0, length)])[0]
+            x, y = point[:2] + rng.uniform(-settings.jitter, settings.jitter, size=2)
+            turn = rng.uniform(0.0, 2.0 * math.pi)
+            probes = np.array([[x, y]]) if excess == 0 else np.vstack([[x, y], [x, y] + excess * ring])
+            on_floor = np.column_stack([probes, np.full(len(probes), point[2])])
+            if not (np.asarray(navmesh.island_of(on_floor)) == int(island)).all():
+                continue
+            navigable = True
+            fits = math.hypot(x - ax, y - ay) >= agent_radius + radius + settings.clearance and all(
+                math.hypot(x - px, y - py) >= radius + other + settings.clearance for (px, py), other in zip(xy, radii)
+            )
+            if fits:
+                placed = True
+                break
+        if placed:
+            kept.append(k)
+            xy.append((x, y))
+            yaw.append(turn)
+            radii.append(radius)
+        elif navigable:
+            overlapping += 1
+        else:
+            off_navmesh += 1
+    return Placement(
+        tuple(CATALOG[settings.objects[kinds[k]]] for k in kept),
+        np.array(xy, dtype=np.float64).reshape(-1, 2),
+        np.array(yaw, dtype=np.float64),
+        np.array(kept, dtype=np.int64),
+        count,
+        off_navmesh,
         overlapping,
     )
 

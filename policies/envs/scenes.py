@@ -179,16 +179,23 @@ def nav_env_config(
     seed: int,
     pedestrians: int | None = None,
     episodes: str | Path | None = None,
+    sim: str = "kinematic",
+    pedestrian_model: str = "paper",
 ):
     """The NavEnvConfig of ``scenes``: square depth frames of ``depth_size`` pixels, one render thread,
     Habitat-rule episodes sampled on the fly or read from ``episodes`` in file order (evaluation).
 
-    ``pedestrians`` None: the task's default (pointnav 0, socialnav 3).
+    ``pedestrians`` None: the task's default (pointnav 0, socialnav 3). ``sim`` "dynamic" is the
+    iGibson side (:mod:`policies.envs.dynamic_world`): the wheeled robot, the challenge's camera
+    resized to ``depth_size`` and InteractiveNav's objects placed as the challenge did
+    (``InteractiveSettings.challenge()``). ``pedestrian_model``: "paper" or "orca" (``crowd.orca``).
     """
     from policies.envs import NavEnvConfig
+    from policies.envs.interactive import InteractiveSettings
     from scenekit.render.depth import DepthSensorSettings
 
     depth = DepthSensorSettings(width=depth_size, height=depth_size, num_threads=1)
+    dynamic = sim == "dynamic"
     return NavEnvConfig(
         scenes=scenes.paths,
         episodes=None if episodes is None else str(episodes),
@@ -198,6 +205,10 @@ def nav_env_config(
         depth=depth,
         navmesh_dir=scenes.navmesh_dir,
         episode_order="random" if episodes is None else "sequential",
+        sim=sim,
+        camera="challenge" if dynamic else "config",
+        interactive=InteractiveSettings.challenge() if dynamic else InteractiveSettings(),
+        pedestrian_model=pedestrian_model,
     )
 
 
