@@ -75,7 +75,9 @@ def read_checkpoint(path: str | Path, map_location: str | object = "cpu") -> dic
     import torch
 
     try:
-        saved = torch.load(path, map_location=map_location, weights_only=True)
+        with warnings.catch_warnings():  # torch's note on a TorchScript file; the error below says it
+            warnings.simplefilter("ignore", UserWarning)
+            saved = torch.load(path, map_location=map_location, weights_only=True)
     except Exception as error:  # noqa: BLE001 - any failure to decode these bytes means a corrupt file
         raise CheckpointError(f"{path}: corrupt or unreadable checkpoint ({_unreadable_reason(path, error)})") from None
     missing = [key for key in CHECKPOINT_KEYS if not isinstance(saved, dict) or key not in saved]
@@ -91,6 +93,8 @@ def _unreadable_reason(path: str | Path, error: Exception) -> str:
         return error.strerror or str(error)
     if isinstance(error, EOFError):
         return "the file is empty or ends early"
+    if "TorchScript" in str(error):
+        return "a TorchScript file, e.g. from policies export, not a training checkpoint"
     if "zip archive" in str(error):
         return "truncated, or not a torch file"
     if isinstance(error, pickle.UnpicklingError):

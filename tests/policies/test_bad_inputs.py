@@ -375,7 +375,7 @@ CASES += [
     Case(
         "eval-a-torchscript-export-as-checkpoint",
         ["eval", "{run}/checkpoints/model_0003.pt", *EVAL],
-        ["{run}/checkpoints/model_0003.pt: corrupt or unreadable checkpoint"],
+        ["{run}/checkpoints/model_0003.pt: corrupt or unreadable checkpoint (a TorchScript file"],
         torchscript_file("model_0003.pt"),
     ),
     Case(
@@ -451,3 +451,13 @@ def test_resume_past_a_corrupt_newest_checkpoint_warns_in_one_line_naming_it_and
     record = warned[0]
     line = _one_line_warning(record.message, record.category, record.filename, record.lineno)
     assert line.startswith("policies: warning: --resume: skipping ") and line.count("\n") == 1
+
+
+def test_a_cuda_device_this_machine_lacks_is_refused_before_anything_heavy(tmp_path, capsys, monkeypatch):
+    forbid_heavy_work(monkeypatch)
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    monkeypatch.setattr(torch.cuda, "device_count", lambda: 2)
+    assert main(["train", "--out", str(tmp_path / "new"), "--device", "cuda:2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "policies: error: --device cuda:2: this machine has 2 CUDA device(s), cuda:0 to cuda:1", err
+    assert not (tmp_path / "new").exists()

@@ -198,6 +198,13 @@ def test_config_yaml_holds_the_whole_run_and_reads_back(tmp_path):
     assert len(read_progress(tmp_path / "run")["iteration"]) == 2
 
 
+@pytest.mark.parametrize("minutes", [0.0, -1.0, math.inf, math.nan, 1e7])
+def test_a_time_budget_outside_its_range_is_refused_before_the_run_starts(tmp_path, minutes):
+    with pytest.raises(ConfigError, match=r"run_training\.max_minutes: expected a number in \(0, 1e\+06\]"):
+        run_training(tiny_run(tmp_path), make_env=fake_env, max_minutes=minutes, progress=False)
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_time_budget_stops_training_right_after_a_checkpoint(tmp_path):
     config = tiny_run(tmp_path, total_steps=10**6, checkpoint_every=2)
     assert run_training(config, make_env=fake_env, max_minutes=1e-9, progress=False) is None
