@@ -41,8 +41,13 @@ Figures
   ``interactivenav_objects_per_episode`` (kept on the navmesh), ``interactivenav_physics_share_128``
   (steps that stepped the physics), ``ratio_interactivenav_vs_pointnav_random_128`` (random actions instead, which
   rarely reach an object).
+- ``dynamic_env_steps_per_s_64px``: ``sim="dynamic"`` (the wheeled robot at 40 Hz physics, the
+  same 64 px camera), stepped in lockstep with the kinematic env on the same episodes and actions
+  (``kinematic_env_steps_per_s_64px``); ``ratio_dynamic_vs_kinematic_64`` (goal >= 0.5);
+  ``dynamic_step_motion_us_64px_wall`` (the physics); ``dynamic_challenge_camera_env_steps_per_s_64px``:
+  with the challenge's 160 x 90 camera resized to 64 px (``camera="challenge"``).
 
-    python bench/env_throughput.py [--quick]
+    python bench/env_throughput.py [--quick] [--only dynamic] [--steps N]
 """
 
 from __future__ import annotations
@@ -89,7 +94,11 @@ class PhaseTimer:
             ("crowd.collision", "PedestrianCollisions", "check"),
             ("policies.envs.nav_env", "NavEnv", "_actors"),
         ],
-        "motion": [("policies.envs.world", "World", "move"), ("policies.envs.push_world", "PushWorld", "move")],
+        "motion": [
+            ("policies.envs.world", "World", "move"),
+            ("policies.envs.push_world", "PushWorld", "move"),
+            ("policies.envs.dynamic_world", "DynamicWorld", "drive"),
+        ],
         "render": [("policies.envs.nav_env", "NavEnv", "_observe")],
         "step": [("policies.envs.nav_env", "NavEnv", "step")],
     }
@@ -274,13 +283,38 @@ def timed_render(sensor: DepthSensor, info: dict, actors=None) -> float:
     return time.process_time() - start
 
 
+def dynamic_rows(base: NavEnvConfig, actions) -> None:
+    """The dynamic robot against the kinematic agent, in lockstep on the same episodes and actions."""
+    depth = DepthSensorSettings(width=64, height=64, num_threads=1)
+    kinematic = Runner(dataclasses.replace(base, depth=depth))
+    dynamic = Runner(dataclasses.replace(base, depth=depth, sim="dynamic"))
+    challenge = Runner(dataclasses.replace(base, depth=depth, sim="dynamic", camera="challenge"))
+    PHASES.reset()
+    motion = 0.0
+    for a in actions:
+        kinematic.step(a)
+        before = PHASES.seconds["motion"]
+        dynamic.step(a)
+        motion += PHASES.seconds["motion"] - before
+        challenge.step(a)
+    print(f"kinematic_env_steps_per_s_64px: {kinematic.rate:.0f}")
+    print(f"dynamic_env_steps_per_s_64px: {dynamic.rate:.0f}")
+    print(f"dynamic_step_motion_us_64px_wall: {motion / len(actions) * 1e6:.1f}")
+    print(f"dynamic_challenge_camera_env_steps_per_s_64px: {challenge.rate:.0f}")
+    print(f"ratio_dynamic_vs_kinematic_64: {dynamic.rate / kinematic.rate:.2f}")
+    for run in (kinematic, dynamic, challenge):
+        run.env.close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps")
+    parser.add_argument("--only", choices=("all", "dynamic"), default="all", help="all rows, or the dynamic row")
+    parser.add_argument("--steps", type=int, help="steps per row (default 2000, --quick 500)")
     args = parser.parse_args()
     global PHASES
     PHASES = PhaseTimer()
-    steps = 500 if args.quick else 2000
+    steps = args.steps or (500 if args.quick else 2000)
     pybullet_steps = 10 if args.quick else 60
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.0, 1.0, (steps, 2))
@@ -288,6 +322,9 @@ def main() -> None:
     print(f"cpu_count: {os.cpu_count()}")
     with tempfile.TemporaryDirectory(prefix="dynnav-bench-") as tmp:
         base = prepare(Path(tmp), 40)
+        if args.only == "dynamic":
+            dynamic_rows(base, actions)
+            return
         for res in RESOLUTIONS:
             depth = DepthSensorSettings(width=res, height=res, num_threads=1)
             run = Runner(dataclasses.replace(base, depth=depth))
@@ -355,6 +392,7 @@ def main() -> None:
             run.env.close()
 
         interactive_rows(Path(tmp), base, steps // 2 if args.quick else 1500, actions)
+        dynamic_rows(base, actions)
 
 
 if __name__ == "__main__":

@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
     p.add_argument("--data-dir", help="generated scenes and navmesh caches (default runs/data)")
+    p.add_argument("--sim", help="motion model: kinematic (Habitat-like sliding, default) or dynamic (iGibson-like)")
+    p.add_argument("--pedestrian-model", help="pedestrians: paper (back-and-forth, default) or orca (pyrvo)")
     p.add_argument(
         "--max-minutes",
         type=_minutes,
@@ -198,6 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--episodes-file", help="Habitat PointNav json.gz to use instead of generated episodes")
         p.add_argument("--workers", type=_integer("workers"), default=2, help="evaluation processes (default 2)")
         p.add_argument("--data-dir", help="generated scenes and navmesh caches (default: the run's or runs/data)")
+        p.add_argument("--sim", help="motion model: kinematic or dynamic (the iGibson side); default: the run's")
+        p.add_argument("--pedestrian-model", help="pedestrians: paper or orca (pyrvo); default: the run's")
         p.add_argument("--quiet", action="store_true", help="less output")
 
     p = sub.add_parser("export", help="write a run's policy as a TorchScript or ONNX file (no dynnav needed to run it)")
@@ -250,6 +254,8 @@ def run_config_of(args: argparse.Namespace):
         "depth_size": args.depth_size,
         "data_dir": args.data_dir,
         "learner_threads": args.threads,
+        "sim": args.sim,
+        "pedestrian_model": args.pedestrian_model,
     }
     train = {
         "total_steps": args.steps,

@@ -486,6 +486,9 @@ class RunConfig:
         cores the workers leave (at least 1) during rollouts and every core during updates
         (:class:`policies.train.loop.PhaseThreads`).
     data_dir : folder of generated scenes (``DATA/<card>/``) and navmesh caches.
+    sim : the motion model, "kinematic" (Habitat-like sliding, the paper's training) or "dynamic" (the
+        iGibson-like wheeled robot, its camera and objects: ``policies.envs.scenes.nav_env_config``).
+    pedestrian_model : "paper" (back-and-forth walkers, the augmentation) or "orca" (``crowd.orca``).
     train : the PPO run (``train.out_dir`` is the run folder).
     """
 
@@ -500,8 +503,16 @@ class RunConfig:
     workers: int = 2
     learner_threads: int | None = None
     data_dir: str = "runs/data"
+    sim: str = "kinematic"
+    pedestrian_model: str = "paper"
 
     def __post_init__(self) -> None:
+        from crowd.orca import PEDESTRIAN_MODELS
+        from policies.envs.dynamic_robot import SIMS
+
+        for name, choices in (("sim", SIMS), ("pedestrian_model", PEDESTRIAN_MODELS)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(f"unknown {name} {getattr(self, name)!r}; valid: {', '.join(choices)}")
         if not isinstance(self.train, TrainConfig):
             raise ConfigError(f"RunConfig.train: expected a TrainConfig, got {type(self.train).__name__}")
         if self.task not in TASKS:

@@ -25,6 +25,8 @@ TABLE_METRICS = {
     "success": "Success",
     "spl": "SPL",
     "psc": "PSC",
+    "stl": "STL",
+    "socialnav_score": "SocialNav score",
     "collisions": "Collisions",
     "pedestrian_collisions": "Ped. collisions",
     "effort_efficiency": "EE",

@@ -81,6 +81,8 @@ class EvalRequest:
     run: RunConfig | None = None
     quiet: bool = False
     note: str = ""
+    sim: str = "kinematic"
+    pedestrian_model: str = "paper"
 
     def __post_init__(self) -> None:
         for name in ("episodes", "pedestrians", "seed", "workers", "plots", "video", "depth_size"):
@@ -108,6 +110,7 @@ class EvalRequest:
         task = args.task or (run.task if run else "pointnav")
         if task not in TASKS:
             raise UsageError(f"unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
+        sim, pedestrian_model = _simulation(args, run)
         split = args.on if select else (args.split or "val")
         scenes = args.scenes or (run.scenes if run else "procgen-mini")
         data_dir = args.data_dir or (run.data_dir if run else "runs/data")
@@ -131,6 +134,8 @@ class EvalRequest:
         suffix = ("" if run is not None and task == run.task else f"-{task}") + (
             "" if args.pedestrians is None else f"-ped{args.pedestrians}"
         )
+        suffix += "" if sim == (run.sim if run else "kinematic") else f"-{sim}"
+        suffix += "" if pedestrian_model == (run.pedestrian_model if run else "paper") else f"-{pedestrian_model}"
         if select:
             out = run_dir / "eval" / f"select-{split}{suffix}"
         elif getattr(args, "out", None):
@@ -159,7 +164,23 @@ class EvalRequest:
             run=run,
             quiet=args.quiet,
             note=note,
+            sim=sim,
+            pedestrian_model=pedestrian_model,
         )
+
+
+def _simulation(args, run: RunConfig | None) -> tuple[str, str]:
+    """``--sim`` and ``--pedestrian-model`` (default: the run's; kinematic / paper for baselines), checked."""
+    from crowd.orca import PEDESTRIAN_MODELS
+    from policies.envs.dynamic_robot import SIMS
+
+    sim = getattr(args, "sim", None) or (run.sim if run else "kinematic")
+    model = getattr(args, "pedestrian_model", None) or (run.pedestrian_model if run else "paper")
+    if sim not in SIMS:
+        raise UsageError(f"unknown --sim {sim!r}; valid: {', '.join(SIMS)}")
+    if model not in PEDESTRIAN_MODELS:
+        raise UsageError(f"unknown --pedestrian-model {model!r}; valid: {', '.join(PEDESTRIAN_MODELS)}")
+    return sim, model
 
 
 def check_episodes_file(path: str | Path) -> None:

@@ -121,6 +121,8 @@ def evaluate(
         "policy": spec.kind,
         "checkpoint": spec.checkpoint,
         "task": env_config.task,
+        "sim": env_config.sim,
+        "pedestrian_model": env_config.pedestrian_model,
         "pedestrians": pedestrians_of(env_config),
         "seed": seed,
         "episodes_file": env_config.episodes,
@@ -241,7 +243,16 @@ def _prepare(request: EvalRequest):
     episodes = request.episodes_file or evaluation_episodes(
         scenes, request.episodes, request.seed, _episodes_folder(request)
     )
-    env_config = nav_env_config(scenes, request.task, request.depth_size, request.seed, request.pedestrians, episodes)
+    env_config = nav_env_config(
+        scenes,
+        request.task,
+        request.depth_size,
+        request.seed,
+        request.pedestrians,
+        episodes,
+        sim=request.sim,
+        pedestrian_model=request.pedestrian_model,
+    )
     return scenes, env_config
 
 

@@ -115,7 +115,15 @@ def build_training_env(
 
     prepare_scenes(scenes, progress=progress)
     seed = environment_seed(config.train.seed, dist.rank)
-    env_config = nav_env_config(scenes, config.task, config.depth_size, seed, pedestrians=pedestrians)
+    env_config = nav_env_config(
+        scenes,
+        config.task,
+        config.depth_size,
+        seed,
+        pedestrians=pedestrians,
+        sim=config.sim,
+        pedestrian_model=config.pedestrian_model,
+    )
     num_envs = config.train.num_envs
     factory = ShardedEnvFactory(env_config, dist.rank * num_envs, dist.world_size * num_envs)
     return VecNavEnv(

@@ -241,3 +241,27 @@ def test_navenv_rejects_an_unknown_motion_model(corridor):
         env_config(corridor, camera="d435")
     roundtrip = NavEnvConfig.from_dict(env_config(corridor, dynamic=DynamicRobotSettings(substeps=8)).to_dict())
     assert roundtrip.sim == "dynamic" and roundtrip.dynamic.substeps == 8
+
+
+def test_nav_env_config_and_the_run_config_select_the_igibson_side(corridor):
+    from policies.config import RunConfig, TrainConfig
+    from policies.envs.interactive import CHALLENGE_OBJECTS, CLUTTER
+    from policies.envs.scenes import SceneSet, nav_env_config
+    from policies.errors import ConfigError
+
+    folder, path = corridor
+    scenes = SceneSet("corridor", "corridor", "train", ("corridor",), (path,), str(folder / "navmeshes"))
+    kinematic = nav_env_config(scenes, "interactivenav", 64, 0)
+    assert (kinematic.sim, kinematic.camera, kinematic.pedestrian_model) == ("kinematic", "config", "paper")
+    assert kinematic.interactive.objects == CLUTTER and kinematic.interactive.placement == "filter"
+    dynamic = nav_env_config(scenes, "interactivenav", 64, 0, sim="dynamic", pedestrian_model="orca")
+    assert (dynamic.sim, dynamic.camera, dynamic.pedestrian_model) == ("dynamic", "challenge", "orca")
+    assert dynamic.interactive.objects == CHALLENGE_OBJECTS and dynamic.interactive.placement == "retry"
+    assert (dynamic.depth.width, dynamic.depth.height) == (64, 64)  # the policy's input size, unchanged
+    train = TrainConfig().to_dict()
+    run = RunConfig.from_dict(
+        {"train": train, "preset": train["model"]["preset"], "sim": "dynamic", "pedestrian_model": "orca"}
+    )
+    assert (run.sim, run.pedestrian_model) == ("dynamic", "orca")
+    with pytest.raises(ConfigError, match="unknown sim 'habitat'; valid: kinematic, dynamic"):
+        RunConfig.from_dict({"train": train, "preset": train["model"]["preset"], "sim": "habitat"})
