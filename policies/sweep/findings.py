@@ -205,7 +205,7 @@ def _finding_4(outcomes):
 def _finding_5(outcomes):
     dyn, none = (DYN_PEDESTRIANS, "none"), (None, "none")
     evaluations = [e for e in TRANSFER if e in outcomes.evaluations()]
-    names = " and ".join(TRANSFER)
+    names = " and ".join(evaluations or TRANSFER)
     label = f"Dyn - none on {names}"
     per_evaluation = [(e, _cells(outcomes, e, [dyn, none])) for e in evaluations]
     per_evaluation = [(e, cells) for e, cells in per_evaluation if cells]

@@ -263,8 +263,9 @@ def cost_section(statuses: dict, records: list[dict], spec: dict) -> list[str]:
             ]
         )
         if status.state == "done":
-            arm = next((arm_of(r).label for r in records if r["trial"] == trial), trial)
-            arms.setdefault(arm, []).append((cost, count))
+            arm = next((arm_of(r) for r in records if r["trial"] == trial), None)
+            if arm is not None:
+                arms.setdefault(arm, []).append((cost, count))
     lines += [
         tables.markdown_table(
             [
@@ -285,7 +286,7 @@ def cost_section(statuses: dict, records: list[dict], spec: dict) -> list[str]:
     if done:
         per_arm = [
             [
-                arm,
+                arm.label,
                 str(len(entries)),
                 _minutes(sum(c["seconds"] for c, _ in entries) / len(entries)),
                 _hours(sum(c["seconds"] for c, _ in entries)),

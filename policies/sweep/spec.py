@@ -120,12 +120,12 @@ class FixedSettings:
     def __post_init__(self) -> None:
         from policies.config import PRESETS
 
-        _integer(self, "steps", 1)
+        _integer(self, "steps", 1, "fixed")
         for name in ("envs", "checkpoint_every", "depth_size", "threads"):
             if getattr(self, name) is not None:
-                _integer(self, name, 1)
+                _integer(self, name, 1, "fixed")
         if self.workers is not None:
-            _integer(self, "workers", 0)
+            _integer(self, "workers", 0, "fixed")
         if self.preset not in PRESETS:
             raise SpecError(f"fixed.preset: expected one of {list(PRESETS)}, got {self.preset!r}")
         if not isinstance(self.config, Mapping):
@@ -331,7 +331,7 @@ class SweepSpec:
     path: str | None = None
 
     def trials(self) -> list[Trial]:
-        """Every grid's trials, sorted by id; a trial in several grids appears once with all their evaluations."""
+        """Every grid's trials in axis order; a trial in several grids appears once, with all their evaluations."""
         merged: dict[str, Trial] = {}
         for grid in self.grids:
             names = [e.name for e in self.protocol.evaluations] if grid.evaluations is None else grid.evaluations
@@ -344,7 +344,7 @@ class SweepSpec:
                     evaluations = old.evaluations + tuple(e for e in trial.evaluations if e.name not in known)
                     trial = Trial(*values, grids=(*old.grids, grid.name), evaluations=evaluations)
                 merged[trial.id] = trial
-        return [merged[key] for key in sorted(merged)]
+        return sorted(merged.values(), key=lambda t: (t.task, t.num_train_scenes, t.pedestrians, t.augment, t.seed))
 
     def with_data_dir(self, data_dir: str) -> SweepSpec:
         """The spec with another ``fixed.data_dir`` (a setting that may change between runs)."""

@@ -18,6 +18,9 @@ import numpy as np
 from policies.sweep.spec import Arm, Trial
 from policies.sweep.trials import StatusFile
 
+EVALUATED_TASKS = {"transfer-interactivenav": "interactivenav", "socialnav": "socialnav"}
+"""The task an evaluation of that name runs (else the trial's own)."""
+
 
 def record(arm: Arm, seed: int, evaluation: str, successes, sha: str | None = None, extra: dict | None = None) -> dict:
     """One results record of ``arm`` / ``seed`` on ``evaluation`` with these per-episode successes."""
@@ -42,7 +45,7 @@ def record(arm: Arm, seed: int, evaluation: str, successes, sha: str | None = No
         "seed": seed,
         "evaluation": evaluation,
         "eval": {
-            "task": arm.task,
+            "task": EVALUATED_TASKS.get(evaluation, arm.task),
             "scenes": "procgen-scan",
             "split": "val2",
             "pedestrians": 0,

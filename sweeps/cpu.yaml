@@ -1,0 +1,70 @@
+# The paper's findings at a size 2 CPU cores can run: about 11.5 hours for the whole spec.
+#
+# Why this size. The paper's effects live where the baseline overfits (it fits its few training scenes
+# far better than unseen ones), so the smallest cell trains on 2 scenes of procgen-scan (Gibson-4+-like)
+# and every trial is also evaluated on its own training scenes (`train`) beside val2: the report's
+# "Training scenes against unseen scenes" table measures the regime. 16 scenes is Finding 2's "many".
+# Every arm has 3 seeds; all arms are evaluated on the same fixed episodes (paired statistics).
+#
+# Training recipe: the cpu preset as it stands (the paper's action head and stop box; README "Learning
+# recipe", issue 13). When issue 13's recipe lands, put its settings under fixed.config and rerun into a
+# new folder (a folder refuses a changed fixed part).
+#
+# Cost, from the speeds measured on 2 cores (estimate below; `policies sweep sweeps/cpu.yaml --dry-run`
+# prints it per arm): training 800k steps at ~650 steps/s = 20.5 min; evaluation at ~0.93 episodes/s
+# (2 workers) of 4 candidates x 50 val1 + 100 val2 + 50 train-scene episodes = 350 episodes = 6.3 min,
+# + 100 InteractiveNav episodes on procgen-cad for the 2-scene arms = 8.1 min.
+#   2-scene arms (6: none, dyn:6, crop, cutout, crop+cutout, dyn:6+crop): 3 x 28.6 min = 1.43 h each
+#   16-scene arms (2: none, dyn:6):                                       3 x 26.8 min = 1.34 h each
+#   total 24 trials: 11.3 h (+ the one-time generation of 16 + 7 + 7 scan and 8 cad scenes)
+#
+# Pilot (Finding 1's smallest cell: 2 scenes, 0 against 6 pedestrians, 3 seeds each; ~2.9 h):
+#   policies sweep sweeps/cpu.yaml --out sweeps/cpu --only num_train_scenes=2 --only augment=none
+#   policies report sweeps/cpu --out results/cpu
+name: cpu
+description: >
+  Findings 1-5 on procgen-scan with the cpu preset: 2 against 16 training scenes with and without 6
+  training pedestrians (Findings 1, 2), the augmentation study at 2 scenes (Findings 3, 4) and its
+  transfer to CAD-like scenes (Finding 5); 3 seeds, 800k steps per trial.
+fixed:
+  scenes: procgen-scan
+  preset: cpu
+  steps: 800000
+  envs: 16
+  workers: 2
+  checkpoint_every: 10   # updates of 16 x 128 steps: a kill loses at most 20480 steps (~30 s)
+  data_dir: runs/data
+resources: {cpus: 2, gpus: 0}
+protocol:
+  candidates: 4          # of the 40 checkpoints, spread evenly, the last included
+  val1_episodes: 50
+  val2_episodes: 100
+  eval_workers: 2
+  evaluations:
+    train: {scenes: trial, split: train, episodes: 50}
+    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 100}
+estimate:
+  train_steps_per_second: 650
+  evaluation_episodes_per_second: 0.93
+grids:
+  - name: finding-1-2    # Table I's corners: few and many training scenes, without and with pedestrians
+    task: [pointnav]
+    num_train_scenes: [2, 16]
+    pedestrians: [0, 6]
+    augment: [none]
+    seed: [0, 1, 2]
+    evaluations: [train]
+  - name: finding-3-5    # Fig. 4 / Table III at 2 scenes: image augmentations alone and combined
+    task: [pointnav]
+    num_train_scenes: [2]
+    pedestrians: [0]
+    augment: [none, crop, cutout, crop+cutout]
+    seed: [0, 1, 2]
+    evaluations: [train, transfer-interactivenav]
+  - name: finding-4-5    # Dyn alone and with Crop at 2 scenes
+    task: [pointnav]
+    num_train_scenes: [2]
+    pedestrians: [6]
+    augment: [none, crop]
+    seed: [0, 1, 2]
+    evaluations: [train, transfer-interactivenav]

@@ -1,0 +1,165 @@
+"""Sweep specs: the shipped ones and their trials, every setting reaching the trial's run config, the cost
+estimate, and bad specs failing in one line before anything runs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import yaml
+
+from policies.cli import main
+from policies.sweep.cost import estimate_arms
+from policies.sweep.run import check_trials, parse_only, select_trials
+from policies.sweep.spec import SpecError, load_spec, spec_from_dict
+
+SWEEPS = Path(__file__).resolve().parents[3] / "sweeps"
+
+
+def test_the_smoke_spec_is_two_tiny_trials_on_procgen_mini():
+    spec = load_spec(SWEEPS / "smoke.yaml")
+    trials = spec.trials()
+    assert [t.id for t in trials] == ["pointnav-k1-p0-none-seed0", "pointnav-k1-p1-none-seed0"]
+    assert [t.augment_stack for t in trials] == ["none", "dyn:1"]
+    assert spec.fixed.scenes == "procgen-mini" and spec.fixed.steps == 256
+
+
+def test_the_paper_spec_is_the_papers_grid():
+    spec = load_spec(SWEEPS / "paper.yaml")
+    trials = spec.trials()
+    table1 = [t for t in trials if "table-1" in t.grids]
+    assert len(table1) == 7 * 5 * 3 and {t.num_train_scenes for t in table1} == {1, 2, 4, 8, 16, 32, 72}
+    assert {t.pedestrians for t in table1} == {0, 3, 6, 12, 18}
+    table2 = [t for t in trials if "table-2" in t.grids]
+    assert len(table2) == 7 * 4 * 3 and {t.pedestrians for t in table2} == {3, 6, 12, 18}
+    study = [t for t in trials if "fig-4-pointnav" in t.grids or "fig-4-socialnav" in t.grids]
+    assert len(study) == 2 * 2 * 4 * 3 and {t.num_train_scenes for t in study} == {8}
+    assert len(trials) == 105 + 84 + 48 - 12  # the study's 8-scene, no-image-augmentation trials are in the tables
+    transfer = next(t for t in trials if t.id == "pointnav-k8-p6-crop-seed0")
+    assert [e.name for e in transfer.evaluations] == [
+        "val2",
+        "socialnav",
+        "transfer-pointnav",
+        "transfer-interactivenav",
+        "train",
+    ]
+    assert transfer.augment_stack == "dyn:6+crop"
+    assert next(t for t in trials if t.id == "socialnav-k8-p3-cutout-seed1").augment_stack == "cutout"
+    assert spec.protocol.val1_episodes == spec.protocol.val2_episodes == 497 and spec.fixed.steps == 500_000_000
+
+
+def test_the_cpu_spec_costs_under_12_hours_and_its_pilot_is_finding_1s_smallest_cell():
+    spec = load_spec(SWEEPS / "cpu.yaml")
+    trials = spec.trials()
+    assert len(trials) == 24 and all(len({t.seed for t in trials if t.arm == a}) == 3 for a in {t.arm for t in trials})
+    configs = check_trials(spec, trials)
+    arms = estimate_arms(spec, trials, configs)
+    # by hand: 800k steps at 650/s, and 4 x 50 val1 + 100 val2 + 50 train (+ 100 transfer) episodes at 0.93/s
+    small = 3 * (800_000 / 650 + (4 * 50 + 100 + 50 + 100) / 0.93)
+    large = 3 * (800_000 / 650 + (4 * 50 + 100 + 50) / 0.93)
+    for arm, entry in arms.items():
+        assert entry["seconds"] == pytest.approx(small if arm.num_train_scenes == 2 else large, rel=1e-3)
+    assert sum(e["seconds"] for e in arms.values()) / 3600 < 12
+    pilot = select_trials(trials, parse_only(["num_train_scenes=2", "augment=none"]))
+    assert [(t.pedestrians, t.seed) for t in pilot] == [(0, 0), (0, 1), (0, 2), (6, 0), (6, 1), (6, 2)]
+    assert all([e.name for e in t.evaluations] == ["val2", "train", "transfer-interactivenav"] for t in pilot)
+
+
+def test_every_fixed_setting_and_axis_reaches_the_trials_run_config(tmp_path):
+    spec = spec_from_dict(
+        {
+            "name": "reach",
+            "fixed": {
+                "scenes": "procgen-scan",
+                "preset": "cpu",
+                "steps": 40_960,
+                "envs": 4,
+                "workers": 1,
+                "checkpoint_every": 3,
+                "depth_size": 48,
+                "threads": 2,
+                "data_dir": str(tmp_path / "data"),
+                "config": {"train": {"ppo": {"entropy_coef": 0.003}, "model": {"rnn_hidden_dim": 24}}},
+            },
+            "grids": [{"name": "g", "task": ["socialnav"], "num_train_scenes": [5], "pedestrians": [12]}],
+        }
+    )
+    (trial,) = spec.trials()
+    trial = replace(trial, augment="crop+cutout", seed=7)
+    config = check_trials(spec, [trial])[trial.id]
+    assert (config.task, config.scenes, config.split, config.num_train_scenes) == (
+        "socialnav",
+        "procgen-scan",
+        "train",
+        5,
+    )
+    assert config.augment == "dyn:12+crop+cutout" and config.preset == "cpu"
+    assert (config.depth_size, config.workers, config.learner_threads) == (48, 1, 2)
+    assert (config.train.total_steps, config.train.num_envs, config.train.checkpoint_every) == (40_960, 4, 3)
+    assert config.train.seed == 7 and config.train.ppo.entropy_coef == 0.003 and config.train.model.rnn_hidden_dim == 24
+    assert config.data_dir == str(tmp_path / "data")
+
+
+BAD = [
+    ({"fixed": {"scenes": "procgen-mini", "steps": 10, "stepz": 1}}, "unknown key(s) ['stepz']"),
+    ({"fixed": {"scenes": "procgen-mini", "steps": 0}}, "fixed.steps: expected an int >= 1, got 0"),
+    ({"fixed": {"scenes": "procgen-mini", "steps": 10, "preset": "gpu"}}, "fixed.preset: expected one of"),
+    ({"grids": [{"name": "g", "augment": ["dyn:6"]}]}, "'dyn:6' holds 'dyn'; pedestrians are the 'pedestrians' axis"),
+    ({"grids": [{"name": "g", "augment": ["blur"]}]}, "'blur' is not an operator"),
+    ({"grids": [{"name": "g", "task": ["socialnav"], "pedestrians": [0]}]}, "whose episodes always hold 3"),
+    ({"grids": [{"name": "g", "task": ["flynav"]}]}, "unknown task 'flynav'"),
+    ({"grids": [{"name": "g", "evaluations": ["cad"]}]}, "evaluation 'cad': not in protocol.evaluations"),
+    ({"grids": [{"name": "g", "seed": [-1]}]}, "grids[g].seed: expected an int >= 0"),
+    ({"protocol": {"evaluations": {"val2": {}}}}, "'val2' is every trial's own evaluation"),
+    ({"protocol": {"evaluations": {"x": {"task": "fly"}}}}, "evaluations.x.task: expected one of ['trial'"),
+    ({"resources": {"cpus": 0}}, "resources.cpus: expected a number > 0"),
+    ({"estimate": {"train_steps_per_second": -1}}, "estimate.train_steps_per_second: expected a number > 0"),
+    ({"grids": []}, "grids: expected a non-empty list"),
+]
+
+
+@pytest.mark.parametrize("change, message", BAD, ids=[m for _, m in BAD])
+def test_a_bad_spec_names_the_key_and_what_was_expected(change, message):
+    data = {"name": "bad", "fixed": {"scenes": "procgen-mini", "steps": 10}, "grids": [{"name": "g"}], **change}
+    with pytest.raises(SpecError) as error:
+        spec_from_dict(data)
+    assert message in str(error.value)
+
+
+def test_the_sweep_command_checks_everything_before_running(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    spec = yaml.safe_load((SWEEPS / "smoke.yaml").read_text())
+    spec["fixed"]["envs"] = 3  # not a multiple of the 2 minibatches: policies train refuses it
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(spec))
+    assert main(["sweep", str(tmp_path / "bad.yaml"), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("policies: error: ") and "\n" not in err and "multiple of ppo.num_mini_batches" in err
+    assert not (tmp_path / "out").exists() and not (tmp_path / "runs").exists()
+
+    spec["fixed"]["envs"] = 2
+    spec["grids"][0]["num_train_scenes"] = [9]
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(spec))
+    assert main(["sweep", str(tmp_path / "bad.yaml")]) == 2
+    assert "split 'train' of procgen-mini holds only 4 scenes" in capsys.readouterr().err
+
+    assert main(["sweep", str(SWEEPS / "smoke.yaml"), "--executor", "slurm"]) == 2
+    assert "unknown --executor 'slurm'; valid executors: local, ray" in capsys.readouterr().err
+    assert main(["sweep", str(SWEEPS / "smoke.yaml"), "--address", "head:6379"]) == 2
+    assert "--address is for --executor ray" in capsys.readouterr().err
+    assert main(["sweep", str(tmp_path / "none.yaml")]) == 2
+    assert "cannot read the sweep spec" in capsys.readouterr().err
+    assert not (tmp_path / "sweeps").exists()
+
+
+def test_a_dry_run_lists_the_trials_and_their_cost_and_runs_nothing(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert (
+        main(["sweep", str(SWEEPS / "cpu.yaml"), "--only", "num_train_scenes=2", "--only", "augment=none", "--dry-run"])
+        == 0
+    )
+    out = capsys.readouterr().out
+    assert "sweep cpu: 6 trials -> sweeps/cpu" in out
+    assert "pointnav-k2-p6-none-seed2" in out and "pointnav-k2-p0-crop-seed0" not in out
+    assert "pointnav, 2 scenes, 6 ppl, none                  3 trials  1.43 h" in out and "total: 2.86 h" in out
+    assert not (tmp_path / "sweeps").exists() and not (tmp_path / "runs").exists()
