@@ -5,10 +5,11 @@ geodesics, episodes, procedural scenes) needs numpy, scipy and trimesh only; the
 depth sensor (:mod:`scenekit.render`) additionally needs open3d (the ``render`` extra)
 and is imported on first use.
 
-Layout: :mod:`scenekit.scene` (meshes), :mod:`scenekit.navmesh` (navmesh, geodesics, paths,
-cache), :mod:`scenekit.render` (depth sensor, actors), :mod:`scenekit.procgen` (procedural
-apartments, dataset cards), :mod:`scenekit.episodes` (PointNav json.gz), :mod:`scenekit.robot`,
-:mod:`scenekit.seeding`, :mod:`scenekit.settings`, :mod:`scenekit.topdown`, :mod:`scenekit.cli`.
+Layout: :mod:`scenekit.scene` (meshes), :mod:`scenekit.orientation` (up axis and unit of a mesh
+file), :mod:`scenekit.navmesh` (navmesh, geodesics, paths, cache), :mod:`scenekit.render` (depth
+sensor, actors), :mod:`scenekit.procgen` (procedural apartments, dataset cards),
+:mod:`scenekit.episodes` (PointNav json.gz), :mod:`scenekit.robot`, :mod:`scenekit.seeding`,
+:mod:`scenekit.settings`, :mod:`scenekit.topdown`, :mod:`scenekit.cli`.
 """
 
 from scenekit.episodes import (

@@ -11,7 +11,7 @@ import sys
 from pathlib import Path
 
 from scenekit.navmesh.mesh import NavMeshError, NavMeshSettings
-from scenekit.scene import SUPPORTED_SUFFIXES
+from scenekit.scene import SUPPORTED_SUFFIXES, UP_CHOICES
 
 
 def _settings(args) -> NavMeshSettings:
@@ -24,8 +24,20 @@ def _settings(args) -> NavMeshSettings:
 
 
 def _add_scene_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--up", choices=["auto", "y", "z"], default="auto", help="the files' up axis (default: auto)")
-    p.add_argument("--scale", type=float, default=None, help="file units to meters (default: detect mm/cm/m)")
+    p.add_argument(
+        "--up",
+        choices=UP_CHOICES,
+        default="auto",
+        help="the files' up axis (default: auto, from the floors of both readings, y up and z up; "
+        "a near tie is refused, a close call warns and takes the format's convention)",
+    )
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=None,
+        help="file units to meters, e.g. 0.01 for centimeters (default: meters unless centimeters or "
+        "millimeters is unambiguous; a rescale warns)",
+    )
 
 
 def _add_agent_options(p: argparse.ArgumentParser) -> None:
@@ -104,7 +116,8 @@ def cmd_info(args) -> int:
     lo, hi = scene.bounds
     print(f"scene:      {scene.source}")
     print(f"triangles:  {scene.triangle_count:,}")
-    print(f"up axis:    {scene.up_axis} (requested {args.up})   scale: {scene.scale:g}")
+    for line in _orientation_lines(scene.info):
+        print(line)
     print(f"bounds (m): [{lo[0]:.2f}, {lo[1]:.2f}, {lo[2]:.2f}] .. [{hi[0]:.2f}, {hi[1]:.2f}, {hi[2]:.2f}]")
     if args.no_navmesh:
         return 0
@@ -113,6 +126,31 @@ def cmd_info(args) -> int:
     for isl in navmesh.islands:
         print(f"  island {isl.id}: {isl.area_m2:.1f} m^2, radius {isl.radius_m:.2f} m, z {isl.z_mean:.2f} m")
     return 0
+
+
+def _orientation_lines(info: dict) -> list[str]:
+    """``Scene.info`` as ``info`` prints it: the up axis and the scale, what decided each, and their evidence."""
+    up, scale = info["up"], info["scale"]
+    if up["requested"] != "auto":
+        lines = [f"up axis:    {up['axis']} (requested)"]
+    else:
+        how = up.get("note") or f"decided by {up['decided_by']}, confidence {up['confidence']:.2f}"
+        readings = "; ".join(
+            f"{axis} up: floor {e['floor_m2']:g} m^2, open sky {e['open_sky_m2']:g} m^2 ({e['walled']:.0%} walled), "
+            f"missing floor {e['enclosed_empty_m2']:g} m^2"
+            for axis, e in sorted(up["evidence"].items())
+        )
+        lines = [f"up axis:    {up['axis']} (auto; {how})", f"  evidence: {readings}"]
+    if scale["requested"] is not None:
+        return [*lines, f"scale:      {scale['value']:g} (requested)"]
+    units = "; ".join(
+        f"{unit}: floor {e['floor_m2']:g} m^2, {e['storey_m2']:g} m^2 under storey-height ceilings"
+        if e["plausible"]
+        else f"{unit}: implausible size"
+        for unit, e in scale["evidence"].items()
+    )
+    how = f"read as {scale['unit']}, rescaled" if scale["rescaled"] else "meters"
+    return [*lines, f"scale:      {scale['value']:g} (auto; {how})", f"  evidence: {units}"]
 
 
 def _floor_option(text: str) -> str:

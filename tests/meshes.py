@@ -75,7 +75,7 @@ def two_storey(width: float, depth: float, slab: float, height: float = 2.43) ->
     return closed_room(width, depth, 0.0, height) + closed_room(width, depth, height + slab, height)
 
 
-#: z up -> y up, the inverse of ``scenekit.scene``'s y-up conversion: a file written with it is y up.
+#: z up -> y up, the inverse of ``scenekit.orientation.as_z_up``: a file written with it is y up.
 Z_TO_Y = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
 
 

@@ -8,6 +8,8 @@ from PIL import Image
 from scenekit.cli import main
 from scenekit.episodes import load_episodes
 from scenekit.navmesh import NavMesh
+from scenekit.scene import SceneWarning, load_scene
+from tests.meshes import closed_room, write_parts
 
 
 def _room(path, size=(6.0, 4.0), pillar=True):
@@ -66,6 +68,35 @@ def test_info_prints_scene_and_navmesh_stats(scans, capsys):
     text = capsys.readouterr().out
     assert "triangles:" in text and "up axis:    z" in text and "island 0:" in text
     assert not list(scans.glob("*.navmesh.*")), "info must not write next to the source"
+
+
+def test_info_prints_how_the_up_axis_and_the_unit_were_decided(tmp_path, capsys):
+    """A y-up room in centimeters: both decisions, what made them and their evidence, as Scene.info has them."""
+    path = write_parts(tmp_path / "room_cm.obj", closed_room(8.0, 6.0, height=2.5), up="y", scale=100.0)
+    with pytest.warns(SceneWarning, match="read as cm"):
+        info = load_scene(path).info
+    with pytest.warns(SceneWarning, match="read as cm"):
+        assert main(["info", path, "--no-navmesh"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    up = info["up"]
+    assert up["axis"] == "y" and up["decided_by"] == "floor area"
+    y, z = up["evidence"]["y"], up["evidence"]["z"]
+    assert lines[2] == f"up axis:    y (auto; decided by floor area, confidence {up['confidence']:.2f})"
+    assert y["floor_m2"] > 40 > 2 * z["floor_m2"]  # 8 x 6 m of floor with y up; an 8 x 2.5 m wall with z up
+    assert lines[3].startswith(f"  evidence: y up: floor {y['floor_m2']:g} m^2, open sky {y['open_sky_m2']:g} m^2")
+    assert f"; z up: floor {z['floor_m2']:g} m^2, open sky {z['open_sky_m2']:g} m^2" in lines[3]
+    cm = info["scale"]["evidence"]["cm"]
+    assert cm["storey_m2"] > 0.9 * cm["floor_m2"] > 36  # under the 2.5 m ceiling once read as cm
+    assert lines[4] == "scale:      0.01 (auto; read as cm, rescaled)"
+    assert f"cm: floor {cm['floor_m2']:g} m^2, {cm['storey_m2']:g} m^2 under storey-height ceilings" in lines[5]
+    assert lines[5].startswith("  evidence: m: ")
+
+
+def test_info_says_an_up_axis_and_scale_given_on_the_command_line_were_requested(scans, capsys):
+    assert main(["info", str(scans / "a.stl"), "--no-navmesh", "--up", "y", "--scale", "0.5"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[2:4] == ["up axis:    y (requested)", "scale:      0.5 (requested)"]
+    assert not any("evidence" in line for line in lines)
 
 
 def test_episodes_then_topdown_with_an_episode(scans, tmp_path, capsys):
