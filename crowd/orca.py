@@ -69,6 +69,7 @@ __all__ = ["OrcaCrowd", "OrcaSettings", "PEDESTRIAN_MODELS", "rectangle_clearanc
 
 #: ``--pedestrian-model`` values: the paper's back-and-forth walkers, or ORCA as the challenge ran it.
 PEDESTRIAN_MODELS = ("paper", "orca")
+_PARKED = (1.0e6, 1.0e6)  # m: where an agent not in use waits, far beyond every neighbor distance
 
 
 @dataclass(frozen=True)
@@ -240,7 +241,7 @@ class OrcaCrowd(Crowd):
         self.obstacles = np.zeros((0, 4)) if obstacles is None else obstacles
         self._sim = self._simulator(self.obstacles)
         starts = self._draw_starts(rng, start)
-        self._starts, self._agent_start, self._robot_xy = starts, start.copy(), start[:2].copy()
+        self._starts, self._agent_start = starts, start.copy()
         self._seeds = rng.integers(2**63, size=self.count)
         self._run = self._begin(_Run(starts, self._seeds), robot_xy=start[:2])
         self.speed_factors = np.ones(self.count)
@@ -279,6 +280,15 @@ class OrcaCrowd(Crowd):
             for x0, y0, x1, y1 in np.asarray(obstacles, dtype=np.float64).reshape(-1, 4).tolist():
                 sim.add_obstacle([(x0, y0), (x1, y0), (x1, y1), (x0, y1)])  # counter-clockwise: a solid box
             sim.process_obstacles()
+            # the agents, once: 0 the robot, then the pedestrians. Never cleared: pyrvo's clear_agents
+            # leaves RVO2's agent k-d tree pointing at the deleted agents (a use after free); every run
+            # sets every agent's position and velocities instead
+            sim.add_agent(
+                _PARKED, o.neighbor_distance, max(self.count, 1), o.time_horizon, o.time_horizon_obstacles,
+                self.robot.radius, self.max_speed,
+            )  # fmt: skip
+            for k in range(self.count):
+                sim.add_agent((_PARKED[0] + 10.0 * (k + 1), _PARKED[1]))
             entry = self._sims[key] = (obstacles, sim)
             while len(self._sims) > 8:
                 self._sims.pop(next(iter(self._sims)))
@@ -287,13 +297,15 @@ class OrcaCrowd(Crowd):
     def _begin(self, run: _Run, robot_xy, oracle_goal=None) -> _Run:
         """Put ``run``'s pedestrians (and the robot's agent) into the simulator, first goals drawn."""
         sim, o = self._sim, self.orca
-        sim.clear_agents()
-        radius = self.robot.radius  # the oracle's agent too: it must get wherever the robot can
-        run.robot = sim.add_agent(
-            (float(robot_xy[0]), float(robot_xy[1])), o.neighbor_distance, max(self.count, 1),
-            o.time_horizon, o.time_horizon_obstacles, radius, self.max_speed,
-        ) if (o.avoid_robot or oracle_goal is not None) else None  # fmt: skip
-        run.agents = [sim.add_agent((float(x), float(y))) for x, y in run.xy.tolist()]
+        # the robot's agent (the oracle's too: of the robot's radius, it gets wherever the robot can), or
+        # parked far beyond every neighbor distance when the pedestrians ignore the robot
+        run.robot = 0 if (o.avoid_robot or oracle_goal is not None) else None
+        robot = (float(robot_xy[0]), float(robot_xy[1])) if run.robot is not None else _PARKED
+        run.agents = list(range(1, self.count + 1))
+        for agent, position in zip([0, *run.agents], [robot, *map(tuple, run.xy.tolist())]):
+            sim.set_agent_position(agent, position)
+            sim.set_agent_velocity(agent, (0.0, 0.0))
+            sim.set_agent_pref_velocity(agent, (0.0, 0.0))
         for i in range(self.count):
             run.waypoints[i] = self._new_waypoints(run, i)
         if oracle_goal is not None:
@@ -323,8 +335,6 @@ class OrcaCrowd(Crowd):
             raise CrowdError(f"OrcaCrowd.step: dt must be a finite number > 0 (seconds), got {dt!r}")
         if not self._ready:
             raise CrowdError("OrcaCrowd.step: call reset(rng, agent_start) first")
-        if robot_xy is not None:
-            self._robot_xy = np.array([float(robot_xy[0]), float(robot_xy[1])])
         self._advance(self._run, dt, robot_xy, robot_velocity)
         self._publish()
         if self._history is not None:
@@ -405,7 +415,12 @@ class OrcaCrowd(Crowd):
         if not self._ready:
             raise CrowdError("OrcaCrowd.oracle_steps: call reset(rng, agent_start) first")
         goal = np.asarray(goal, dtype=np.float64)
-        saved = self._run
+        saved, sim = self._run, self._sim
+        state = [
+            (sim.get_agent_position(a).to_tuple(), sim.get_agent_velocity(a).to_tuple(),
+             sim.get_agent_pref_velocity(a).to_tuple())
+            for a in range(self.count + 1)
+        ]  # fmt: skip
         start = self._agent_start
         oracle = _Run(self._starts, self._seeds)
         oracle.robot_z = start[2]
@@ -430,19 +445,11 @@ class OrcaCrowd(Crowd):
                     break
         finally:
             self._run = saved
-            self._restore(saved)
+            for agent, (position, velocity, preferred) in enumerate(state):  # the real run's agents back
+                sim.set_agent_position(agent, position)
+                sim.set_agent_velocity(agent, velocity)
+                sim.set_agent_pref_velocity(agent, preferred)
         return answer
-
-    def _restore(self, run: _Run) -> None:
-        """Put the real run's agents back into the simulator after the oracle's."""
-        sim, o = self._sim, self.orca
-        sim.clear_agents()
-        robot = self._robot_xy
-        run.robot = sim.add_agent(
-            (float(robot[0]), float(robot[1])), o.neighbor_distance, max(self.count, 1),
-            o.time_horizon, o.time_horizon_obstacles, self.robot.radius, self.max_speed,
-        ) if o.avoid_robot else None  # fmt: skip
-        run.agents = [sim.add_agent((float(x), float(y))) for x, y in run.xy.tolist()]
 
     # ------------------------------------------------------------------ floor heights
     def _floor_z(self, xy) -> np.ndarray:

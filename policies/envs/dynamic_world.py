@@ -206,6 +206,10 @@ class DynamicWorld(PushWorld):
         force = math.sqrt(fx * fx + fy * fy + fz * fz)
         return np.array([x, y]), yaw, collided, PushStep(force, displacement, bool(touched), True)
 
+    def move(self, world, xy, delta, yaw0: float, turn: float):
+        """The kinematic agent's step (:class:`PushWorld`); the dynamic robot is driven by :meth:`drive`."""
+        raise DynamicRobotError("DynamicWorld moves by drive(linear, angular), not by the kinematic move()")
+
     @property
     def velocity(self) -> tuple[float, float]:
         """(forward speed m/s, yaw rate rad/s) of the robot's base now."""

@@ -68,10 +68,20 @@ class NavEnv:
     step's ``info`` has ``object_positions`` (k, 3), ``object_contact_force`` (N) and
     ``object_displacement`` (sum of mass x 2-D displacement, kg m).
 
+    Motion models (``config.sim``): "kinematic" (above, Habitat-like sliding) or "dynamic" (the iGibson
+    side, :mod:`policies.envs.dynamic_world`): the action is the commanded velocity of a wheeled
+    pybullet LoCoBot, tracked by torque-limited wheel motors over 4 physics steps; it accelerates, keeps
+    its momentum and stops or turns against walls (I_col: it touched the static scene); odometry and
+    ``travelled`` follow its actual motion. ``config.camera="challenge"`` renders the iGibson 2021
+    camera and resizes it to the observation.
+
     Pedestrians move before the agent acts, are drawn by the camera and end the episode on a
-    collision. Per-step ``info``: ``position`` (3,) and ``yaw`` of the agent, ``collided``,
-    ``backward``, ``stopped``, ``geodesic_distance``, ``step``, ``scene_id``, ``episode_id`` and,
-    with pedestrians, ``pedestrian_positions`` (n, 3), ``pedestrian_collision``,
+    collision. ``config.pedestrian_model="orca"``: :class:`crowd.orca.OrcaCrowd`, steered by ORCA
+    around each other, the static scene (the proxy's boxes) and the agent (its position and last
+    velocity); SocialNav then adds ``stl`` and ``socialnav_score`` (:mod:`policies.envs.challenge`;
+    the paper's walkers get the free-space oracle). Per-step ``info``: ``position`` (3,) and ``yaw``
+    of the agent, ``collided``, ``backward``, ``stopped``, ``geodesic_distance``, ``step``,
+    ``scene_id``, ``episode_id`` and, with pedestrians, ``pedestrian_positions`` (n, 3), ``pedestrian_collision``,
     ``min_pedestrian_distance``.
 
     The same reset seed in the same scene replays the same episode bit for bit (pedestrians and

@@ -265,3 +265,23 @@ def test_nav_env_config_and_the_run_config_select_the_igibson_side(corridor):
     assert (run.sim, run.pedestrian_model) == ("dynamic", "orca")
     with pytest.raises(ConfigError, match="unknown sim 'habitat'; valid: kinematic, dynamic"):
         RunConfig.from_dict({"train": train, "preset": train["model"]["preset"], "sim": "habitat"})
+
+
+@pytest.mark.slow
+def test_training_envs_step_the_dynamic_robot_and_orca_pedestrians_in_workers_as_in_process(corridor):
+    import torch
+
+    from policies.envs.factory import ShardedEnvFactory
+    from policies.envs.vec_env import VecNavEnv
+
+    config = env_config(corridor, task="socialnav", pedestrians=2, pedestrian_model="orca", camera="challenge")
+    runs = []
+    for workers in (2, 0):
+        with VecNavEnv(ShardedEnvFactory(config, 0, 2), num_envs=2, num_workers=workers, seed=3) as env:
+            steps = [env.step(torch.tensor([[1.0, 0.2], [0.6, -0.4]])) for _ in range(6)]
+            obs, _, dones, extras = env.step(torch.zeros(2, 2))  # stop: both episodes end
+            assert dones.tolist() == [True, True] and {"stl", "psc", "socialnav_score"} <= set(extras["log"])
+            runs.append([*steps, (obs, None, dones, extras)])
+    for (obs, _, dones, _), (obs0, _, dones0, _) in zip(*runs):
+        assert torch.equal(obs["depth"], obs0["depth"]) and torch.equal(obs["state"], obs0["state"])
+        assert torch.equal(dones, dones0)
