@@ -100,8 +100,10 @@ class RayExecutor:
 
         started = not ray.is_initialized()
         if started:
-            options = {"address": self.address} if self.address else {"num_cpus": self.num_cpus}
-            ray.init(**options, include_dashboard=False, log_to_driver=False, configure_logging=False)
+            if self.address:  # a running cluster (or a Ray Client address): its own settings apply
+                ray.init(address=self.address, log_to_driver=False)
+            else:
+                ray.init(num_cpus=self.num_cpus, include_dashboard=False, log_to_driver=False, configure_logging=False)
         try:
             remote = ray.remote(num_cpus=self.resources.cpus, num_gpus=self.resources.gpus, max_retries=0)(_call)
             queue, pending = list(jobs), {}

@@ -22,7 +22,7 @@ from policies.sweep import tables
 from policies.sweep.cost import measured_trial
 from policies.sweep.findings import DYN_PEDESTRIANS, TRANSFER, FindingResult, evaluate
 from policies.sweep.results import OutcomeIndex, arm_of, load_results
-from policies.sweep.spec import PRIMARY
+from policies.sweep.spec import PRIMARY, scenes_text
 from policies.sweep.trials import read_status
 
 __all__ = ["ReportError", "plot_heatmaps", "write_report"]
@@ -136,7 +136,7 @@ def scene_tables_section(outcomes: OutcomeIndex, seeds: int | None) -> list[str]
             if not cells:
                 continue
             record = _any_record(outcomes, task, evaluation)
-            kind = {"pointnav": "Table I", "socialnav": "Table II"}.get(task, "Table")
+            kind = {"pointnav": "Table I", "socialnav": "Table II"}.get(record["eval"]["task"], "Table")
             lines += [
                 f"## {kind}-style: trained on {TASK_NAMES.get(task, task)}, evaluated `{evaluation}` "
                 f"({_eval_text(record)})",
@@ -163,7 +163,8 @@ def heatmap_section(outcomes: OutcomeIndex, seeds: int | None, out: Path) -> lis
     lines += [f"![heatmap]({png.relative_to(out)})", ""]
     for task, (k, cells) in maps.items():
         lines += [
-            f"{TASK_NAMES.get(task, task)}, {k} training scenes (Dyn = {DYN_PEDESTRIANS} pedestrians in training):",
+            f"{TASK_NAMES.get(task, task)}, {scenes_text(k, 'training scenes')} "
+            f"(Dyn = {DYN_PEDESTRIANS} pedestrians in training):",
             "",
             tables.heatmap_markdown(cells, seeds),
             "",
@@ -191,7 +192,7 @@ def plot_heatmaps(maps: dict, out_png: Path) -> Path:
             ax.text(column, row, text, ha="center", va="center", color=color, fontsize=9)
         ax.set_xticks([0, 1], ["no Dyn", f"Dyn ({DYN_PEDESTRIANS})"])
         ax.set_yticks(range(len(tables.IMAGE_ROWS)), [tables.IMAGE_NAMES[i] for i in tables.IMAGE_ROWS])
-        ax.set_title(f"{TASK_NAMES.get(task, task)}, {k} scenes: val2 success")
+        ax.set_title(f"{TASK_NAMES.get(task, task)}, {scenes_text(k)}: val2 success")
         fig.colorbar(image, ax=ax, fraction=0.05)
     fig.tight_layout()
     out_png.parent.mkdir(parents=True, exist_ok=True)
@@ -211,7 +212,8 @@ def transfer_section(outcomes: OutcomeIndex, seeds: int | None) -> list[str]:
         lines += [f"## {title}: `{evaluation}` ({_eval_text(record)})", ""]
         for (task, k), rows in tables.arms_by_metrics(outcomes, evaluation, metrics).items():
             lines += [
-                f"Trained on {TASK_NAMES.get(task, task)}, {k} scenes; metrics x 100, the best of each column in bold:",
+                f"Trained on {TASK_NAMES.get(task, task)}, {scenes_text(k)}; metrics x 100, "
+                "the best of each column in bold:",
                 "",
                 tables.arms_markdown(rows, metrics, names, seeds),
                 "",
@@ -241,7 +243,13 @@ def _gap(train: tuple, val: tuple) -> str:
 
 
 def cost_section(statuses: dict, records: list[dict], spec: dict) -> list[str]:
-    lines = ["## Cost (measured: wall time of each stage, summed over attempts)", ""]
+    lines = [
+        "## Cost (measured)",
+        "",
+        "Wall time of each stage, summed over attempts (an attempt killed with SIGKILL counts nothing for the "
+        "stage it was in); evaluation speed counts the val1 candidates' episodes and every evaluation's.",
+        "",
+    ]
     if not statuses:
         return lines + ["No trial folders.", ""]
     episodes = _episodes_evaluated(records)

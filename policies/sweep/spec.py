@@ -268,7 +268,7 @@ class Arm:
 
     @property
     def label(self) -> str:
-        return f"{self.task}, {self.num_train_scenes} scenes, {self.pedestrians} ppl, {self.augment}"
+        return f"{self.task}, {scenes_text(self.num_train_scenes)}, {self.pedestrians} ppl, {self.augment}"
 
 
 @dataclass(frozen=True)
@@ -476,6 +476,11 @@ def _image_stack(where: str, spec: object) -> str:
     if stack.dynamic is not None:
         raise SpecError(f"{where}: {spec!r} holds 'dyn'; pedestrians are the 'pedestrians' axis")
     return str(stack)
+
+
+def scenes_text(count: int, what: str = "scenes") -> str:
+    """``"1 scene"``, ``"16 scenes"`` (``what`` e.g. "training scenes")."""
+    return f"{count} {what[:-1] if count == 1 else what}"
 
 
 def plain_data(value: object) -> object:

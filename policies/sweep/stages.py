@@ -190,6 +190,7 @@ class CliTrialRunner:
         log = folder / "logs" / f"{stage.replace(':', '-')}.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "DYNNAV_SWEEP_PARENT": str(os.getpid())}
+        print(f"  {status.status.trial}: {stage} (log {log})", flush=True)
         start = time.perf_counter()
         with open(log, "a") as handle:
             stamp = time.strftime("%Y-%m-%d %H:%M:%S")

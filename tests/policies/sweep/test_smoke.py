@@ -45,7 +45,12 @@ def dead(pid: int) -> bool:
 
 def check_results(out: Path) -> list[dict]:
     records = load_results(out / "results.jsonl")
-    assert [(r["trial"], r["evaluation"]) for r in records] == [(t, e) for t in TRIALS for e in ("val2", "train")]
+    assert [(r["trial"], r["evaluation"]) for r in records] == [
+        (TRIALS[0], "val2"),
+        (TRIALS[0], "train"),
+        (TRIALS[0], "transfer-interactivenav"),
+        (TRIALS[1], "val2"),
+    ]
     for r in records:
         assert len(r["episodes"]) == 2 and {"success", "spl", "episode_id"} <= set(r["episodes"][0])
         assert r["selected"]["checkpoint"] in {c["checkpoint"] for c in r["selected"]["candidates"]}
@@ -56,6 +61,13 @@ def check_results(out: Path) -> list[dict]:
     assert by_name[(TRIALS[1], "val2")]["augment_stack"] == "dyn:1"
     assert by_name[(TRIALS[0], "train")]["eval"]["split"] == "train"
     assert by_name[(TRIALS[0], "train")]["eval"]["scenes"] == "procgen-mini-train-k1"  # the trial's own scene
+    transfer = by_name[(TRIALS[0], "transfer-interactivenav")]
+    assert (transfer["eval"]["task"], transfer["eval"]["scenes"], transfer["eval"]["split"]) == (
+        "interactivenav",
+        "procgen-cad",
+        "test",
+    )
+    assert {"effort_efficiency", "ins"} <= set(transfer["metrics"]) and "ins" in transfer["episodes"][0]
     assert (
         by_name[(TRIALS[0], "val2")]["eval"]["episodes_sha256"]
         == by_name[(TRIALS[1], "val2")]["eval"]["episodes_sha256"]
@@ -126,6 +138,7 @@ def test_a_sweep_killed_mid_training_resumes_from_the_last_checkpoint(tmp_path, 
     assert report.returncode == 0, report.stderr[-2000:]
     text = (out / "report.md").read_text()
     assert "| pointnav-k1-p0-none-seed0 | done | 256 |" in text and (out / "figures" / "heatmap.png").is_file()
+    assert "## Table III-style: `transfer-interactivenav`" in text
     assert text.count("**not run**") == 4  # findings 2-5; finding 1 has its pointnav cell (1 ppl vs 0)
 
 

@@ -23,6 +23,7 @@ def test_the_smoke_spec_is_two_tiny_trials_on_procgen_mini():
     assert [t.id for t in trials] == ["pointnav-k1-p0-none-seed0", "pointnav-k1-p1-none-seed0"]
     assert [t.augment_stack for t in trials] == ["none", "dyn:1"]
     assert spec.fixed.scenes == "procgen-mini" and spec.fixed.steps == 256
+    assert [[e.name for e in t.evaluations] for t in trials] == [["val2", "train", "transfer-interactivenav"], ["val2"]]
 
 
 def test_the_paper_spec_is_the_papers_grid():
@@ -163,3 +164,18 @@ def test_a_dry_run_lists_the_trials_and_their_cost_and_runs_nothing(tmp_path, ca
     assert "pointnav-k2-p6-none-seed2" in out and "pointnav-k2-p0-crop-seed0" not in out
     assert "pointnav, 2 scenes, 6 ppl, none                  3 trials  1.43 h" in out and "total: 2.86 h" in out
     assert not (tmp_path / "sweeps").exists() and not (tmp_path / "runs").exists()
+
+
+def test_the_ray_executor_without_ray_installed_says_how_to_get_it(tmp_path, capsys, monkeypatch):
+    import importlib.util
+
+    import policies.sweep.executors
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        policies.sweep.executors.importlib.util, "find_spec", lambda name: None if name == "ray" else real(name)
+    )
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", str(SWEEPS / "smoke.yaml"), "--executor", "ray"]) == 2
+    assert "--executor ray needs the ray package: pip install 'dynnav[ray]'" in capsys.readouterr().err
+    assert not (tmp_path / "sweeps").exists()
