@@ -68,7 +68,7 @@ def add_parsers(sub) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     from policies.sweep.executors import make_executor
-    from policies.sweep.run import check_trials, parse_only, run_sweep, select_trials
+    from policies.sweep.run import SweepError, check_trials, parse_only, run_sweep, select_trials
     from policies.sweep.spec import load_spec
     from policies.sweep.stages import CliTrialRunner
 
@@ -79,6 +79,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out or Path("sweeps") / spec.name)
     only = parse_only(args.only)
     trials = select_trials(spec.trials(), only)
+    if not trials:
+        raise SweepError(f"--only {' '.join(args.only)}: no trial of {args.spec} matches")
     executor = make_executor(args.executor, spec.resources, args.address, args.max_parallel, args.ray_cpus)
     configs = check_trials(spec, trials)
     if args.dry_run:

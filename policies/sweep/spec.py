@@ -40,6 +40,7 @@ findings of :mod:`policies.sweep.findings` read the evaluations named ``val2``, 
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from dataclasses import asdict, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
@@ -48,7 +49,7 @@ from typing import Mapping
 import yaml
 
 from policies.errors import ConfigError
-from scenekit.settings import checked_keys
+from scenekit.settings import check_choice, check_int, check_real, checked_keys
 
 __all__ = [
     "AXES",
@@ -78,16 +79,6 @@ TRIAL_SCENES = "trial"
 
 class SpecError(ConfigError):
     """A bad sweep spec: the message names the file, the key and the valid values."""
-
-
-def _integer(owner: object, name: str, low: int, where: str | None = None) -> None:
-    where = where or type(owner).__name__
-    _integer_value(f"{where}.{name}", getattr(owner, name), low)
-
-
-def _integer_value(where: str, value: object, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise SpecError(f"{where}: expected an int >= {low}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -120,14 +111,13 @@ class FixedSettings:
     def __post_init__(self) -> None:
         from policies.config import PRESETS
 
-        _integer(self, "steps", 1, "fixed")
+        check_int("fixed", "steps", self.steps, 1, math.inf, SpecError)
         for name in ("envs", "checkpoint_every", "depth_size", "threads"):
             if getattr(self, name) is not None:
-                _integer(self, name, 1, "fixed")
+                check_int("fixed", name, getattr(self, name), 1, math.inf, SpecError)
         if self.workers is not None:
-            _integer(self, "workers", 0, "fixed")
-        if self.preset not in PRESETS:
-            raise SpecError(f"fixed.preset: expected one of {list(PRESETS)}, got {self.preset!r}")
+            check_int("fixed", "workers", self.workers, 0, math.inf, SpecError)
+        check_choice("fixed", "preset", self.preset, PRESETS, SpecError)
         if not isinstance(self.config, Mapping):
             raise SpecError(f"fixed.config: expected a mapping of run-config keys, got {self.config!r}")
 
@@ -163,9 +153,9 @@ class EvaluationSpec:
             valid = ["trial", *TASKS]
             raise SpecError(f"evaluations.{self.name}.task: expected one of {valid}, got {self.task!r}")
         if self.pedestrians is not None:
-            _integer(self, "pedestrians", 0, f"evaluations.{self.name}")
+            check_int(f"evaluations.{self.name}", "pedestrians", self.pedestrians, 0, math.inf, SpecError)
         if self.episodes is not None:
-            _integer(self, "episodes", 1, f"evaluations.{self.name}")
+            check_int(f"evaluations.{self.name}", "episodes", self.episodes, 1, math.inf, SpecError)
 
 
 @dataclass(frozen=True)
@@ -191,11 +181,11 @@ class Protocol:
 
     def __post_init__(self) -> None:
         if self.candidates is not None:
-            _integer(self, "candidates", 1, "protocol")
+            check_int("protocol", "candidates", self.candidates, 1, math.inf, SpecError)
         for name in ("val1_episodes", "val2_episodes"):
-            _integer(self, name, 1, "protocol")
+            check_int("protocol", name, getattr(self, name), 1, math.inf, SpecError)
         for name in ("eval_workers", "plots"):
-            _integer(self, name, 0, "protocol")
+            check_int("protocol", name, getattr(self, name), 0, math.inf, SpecError)
         names = [e.name for e in self.evaluations]
         if PRIMARY in names:
             raise SpecError(f"protocol.evaluations: {PRIMARY!r} is every trial's own evaluation; name it otherwise")
@@ -216,12 +206,8 @@ class Resources:
     gpus: float = 0
 
     def __post_init__(self) -> None:
-        for name, low in (("cpus", 0.0), ("gpus", 0.0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or value < low:
-                raise SpecError(f"resources.{name}: expected a number >= {low:g}, got {value!r}")
-        if self.cpus == 0:
-            raise SpecError("resources.cpus: expected a number > 0, got 0")
+        check_real("resources", "cpus", self.cpus, 0, math.inf, SpecError, low_open=True)
+        check_real("resources", "gpus", self.gpus, 0, math.inf, SpecError)
 
 
 @dataclass(frozen=True)
@@ -239,9 +225,8 @@ class Estimate:
 
     def __post_init__(self) -> None:
         for item in fields(self):
-            value = getattr(self, item.name)
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float)) or value <= 0):
-                raise SpecError(f"estimate.{item.name}: expected a number > 0, got {value!r}")
+            if getattr(self, item.name) is not None:
+                check_real("estimate", item.name, getattr(self, item.name), 0, math.inf, SpecError, low_open=True)
 
 
 @dataclass(frozen=True)
@@ -398,15 +383,18 @@ def spec_from_dict(data: object, path: str | None = None) -> SweepSpec:
             raise SpecError(f"sweep spec: missing {required!r}")
     if not isinstance(values["name"], str) or not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.-]*", values["name"]):
         raise SpecError(f"name: expected letters, digits, '-', '_' or '.', got {values['name']!r}")
-    fixed = FixedSettings(**checked_keys(values["fixed"], FixedSettings, SpecError, "fixed"))
+    fixed = checked_keys(values["fixed"], FixedSettings, SpecError, "fixed")
+    for required in ("scenes", "steps"):
+        if required not in fixed:
+            raise SpecError(f"fixed: missing {required!r} (the training scenes card or folder, and steps per trial)")
+    if not isinstance(fixed["scenes"], str):
+        raise SpecError(f"fixed.scenes: expected a dataset card name or a folder, got {fixed['scenes']!r}")
+    fixed = FixedSettings(**fixed)
     protocol = dict(checked_keys(values.get("protocol", {}), Protocol, SpecError, "protocol"))
     evaluations = protocol.pop("evaluations", None) or {}
     if not isinstance(evaluations, Mapping):
         raise SpecError("protocol.evaluations: expected a mapping of name -> {task, scenes, split, ...}")
-    protocol["evaluations"] = tuple(
-        EvaluationSpec(name=name, **checked_keys(spec or {}, EvaluationSpec, SpecError, f"evaluations.{name}"))
-        for name, spec in evaluations.items()
-    )
+    protocol["evaluations"] = tuple(_evaluation(name, spec) for name, spec in evaluations.items())
     protocol = Protocol(**protocol)
     grids = values["grids"]
     if not isinstance(grids, list) or not grids:
@@ -423,6 +411,13 @@ def spec_from_dict(data: object, path: str | None = None) -> SweepSpec:
     )
     spec.trials()  # every grid's evaluations exist
     return spec
+
+
+def _evaluation(name: object, data: object) -> EvaluationSpec:
+    values = checked_keys(data or {}, EvaluationSpec, SpecError, f"evaluations.{name}")
+    if "name" in values:
+        raise SpecError(f"evaluations.{name}: the key names the evaluation; drop its 'name'")
+    return EvaluationSpec(name=name, **values)
 
 
 def _grid(data: object, index: int, protocol: Protocol) -> Grid:
@@ -444,7 +439,7 @@ def _grid(data: object, index: int, protocol: Protocol) -> Grid:
         if task not in TASKS:
             raise SpecError(f"{where}.task: unknown task {task!r}; valid tasks: {', '.join(TASKS)}")
         for pedestrians in grid.pedestrians:
-            _integer_value(f"{where}.pedestrians", pedestrians, 0)
+            check_int(where, "pedestrians", pedestrians, 0, math.inf, SpecError)
             low = TASKS[task].default_pedestrians
             if pedestrians < low:
                 raise SpecError(
@@ -452,9 +447,9 @@ def _grid(data: object, index: int, protocol: Protocol) -> Grid:
                     f"(its baseline is {low}, not {pedestrians})"
                 )
     for k in grid.num_train_scenes:
-        _integer_value(f"{where}.num_train_scenes", k, 1)
+        check_int(where, "num_train_scenes", k, 1, math.inf, SpecError)
     for seed in grid.seed:
-        _integer_value(f"{where}.seed", seed, 0)
+        check_int(where, "seed", seed, 0, math.inf, SpecError)
     augments = tuple(_image_stack(f"{where}.augment", a) for a in grid.augment)
     if grid.evaluations is not None:
         if not isinstance(grid.evaluations, (list, tuple)):

@@ -66,7 +66,7 @@ def trial_scenes(fixed: FixedSettings, num_train_scenes: int) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder.parent / f".{folder.name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        for scene_id, mesh in zip(scenes.scene_ids, scenes.paths):
+        for mesh in scenes.paths:
             link = folder / Path(mesh).name
             if not link.is_symlink():
                 link.symlink_to(Path(mesh).resolve())
@@ -76,7 +76,8 @@ def trial_scenes(fixed: FixedSettings, num_train_scenes: int) -> Path:
             for cached in Path(scenes.navmesh_dir).glob(f"{scene_id}.navmesh.*"):
                 target = Path(linked.navmesh_dir) / cached.name
                 if not target.exists():
-                    shutil.copyfile(cached, target)
+                    shutil.copyfile(cached, target.with_name(f".{target.name}.tmp"))
+                    os.replace(target.with_name(f".{target.name}.tmp"), target)
     return folder
 
 
@@ -88,13 +89,13 @@ class CliTrialRunner:
     ----------
     sweep : the sweep's name (in the records).
     fixed, protocol : the spec's; paths absolute (:meth:`policies.sweep.spec.SweepSpec.resolved_paths`).
-    python : the interpreter the commands run with (default: this one).
+    python : the interpreter the commands run with; None: the one running the trial (a Ray worker's own).
     """
 
     sweep: str
     fixed: FixedSettings
     protocol: Protocol
-    python: str = sys.executable
+    python: str | None = None
 
     def run(self, trial: Trial, folder: Path, status: StatusFile) -> list[dict]:
         from policies.sweep.results import build_records
@@ -197,7 +198,7 @@ class CliTrialRunner:
             handle.write(f"# {stamp} attempt {status.status.attempts}: policies {shlex.join(argv)}\n")
             handle.flush()
             process = subprocess.Popen(
-                [self.python, "-m", "policies.sweep.child", *argv],
+                [self.python or sys.executable, "-m", "policies.sweep.child", *argv],
                 stdout=handle,
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,

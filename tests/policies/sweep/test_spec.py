@@ -104,19 +104,24 @@ def test_every_fixed_setting_and_axis_reaches_the_trials_run_config(tmp_path):
 
 BAD = [
     ({"fixed": {"scenes": "procgen-mini", "steps": 10, "stepz": 1}}, "unknown key(s) ['stepz']"),
-    ({"fixed": {"scenes": "procgen-mini", "steps": 0}}, "fixed.steps: expected an int >= 1, got 0"),
+    ({"fixed": {"scenes": "procgen-mini", "steps": 0}}, "fixed.steps: expected an int in [1, inf], got 0"),
     ({"fixed": {"scenes": "procgen-mini", "steps": 10, "preset": "gpu"}}, "fixed.preset: expected one of"),
     ({"grids": [{"name": "g", "augment": ["dyn:6"]}]}, "'dyn:6' holds 'dyn'; pedestrians are the 'pedestrians' axis"),
     ({"grids": [{"name": "g", "augment": ["blur"]}]}, "'blur' is not an operator"),
     ({"grids": [{"name": "g", "task": ["socialnav"], "pedestrians": [0]}]}, "whose episodes always hold 3"),
     ({"grids": [{"name": "g", "task": ["flynav"]}]}, "unknown task 'flynav'"),
     ({"grids": [{"name": "g", "evaluations": ["cad"]}]}, "evaluation 'cad': not in protocol.evaluations"),
-    ({"grids": [{"name": "g", "seed": [-1]}]}, "grids[g].seed: expected an int >= 0"),
+    ({"grids": [{"name": "g", "seed": [-1]}]}, "grids[g].seed: expected an int in [0, inf], got -1"),
     ({"protocol": {"evaluations": {"val2": {}}}}, "'val2' is every trial's own evaluation"),
     ({"protocol": {"evaluations": {"x": {"task": "fly"}}}}, "evaluations.x.task: expected one of ['trial'"),
-    ({"resources": {"cpus": 0}}, "resources.cpus: expected a number > 0"),
-    ({"estimate": {"train_steps_per_second": -1}}, "estimate.train_steps_per_second: expected a number > 0"),
+    ({"resources": {"cpus": 0}}, "resources.cpus: expected a number in (0, inf], got 0"),
+    (
+        {"estimate": {"train_steps_per_second": -1}},
+        "estimate.train_steps_per_second: expected a number in (0, inf], got -1",
+    ),
     ({"grids": []}, "grids: expected a non-empty list"),
+    ({"fixed": {"scenes": "procgen-mini"}}, "fixed: missing 'steps'"),
+    ({"protocol": {"evaluations": {"x": {"name": "y"}}}}, "evaluations.x: the key names the evaluation"),
 ]
 
 
@@ -148,6 +153,8 @@ def test_the_sweep_command_checks_everything_before_running(tmp_path, capsys, mo
     assert "unknown --executor 'slurm'; valid executors: local, ray" in capsys.readouterr().err
     assert main(["sweep", str(SWEEPS / "smoke.yaml"), "--address", "head:6379"]) == 2
     assert "--address is for --executor ray" in capsys.readouterr().err
+    assert main(["sweep", str(SWEEPS / "smoke.yaml"), "--only", "seed=3"]) == 2
+    assert "--only seed=3: no trial of" in capsys.readouterr().err
     assert main(["sweep", str(tmp_path / "none.yaml")]) == 2
     assert "cannot read the sweep spec" in capsys.readouterr().err
     assert not (tmp_path / "sweeps").exists()
