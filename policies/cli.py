@@ -190,14 +190,18 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             p.add_argument("target", help="run folder")
             p.add_argument("--on", default="val1", help="split to select on (default val1)")
-        p.add_argument("--episodes", type=_integer("episodes"), default=100, help="episodes (default 100)")
+        p.add_argument(
+            "--episodes", type=_integer("episodes"), help="episodes generated (default 100; not with --episodes-file)"
+        )
         p.add_argument(
             "--pedestrians", type=_integer("pedestrians"), help="pedestrians per episode (default: the task's)"
         )
         p.add_argument("--task", help="task (default: the run's, pointnav for baselines)")
         p.add_argument("--scenes", help="dataset card or folder (default: the run's; procgen-mini for baselines)")
         p.add_argument("--seed", type=_integer("seed"), default=0, help="episode seed (default 0: same for all)")
-        p.add_argument("--episodes-file", help="Habitat PointNav json.gz to use instead of generated episodes")
+        p.add_argument(
+            "--episodes-file", help="Habitat PointNav json.gz to use instead of generated episodes (all of them)"
+        )
         p.add_argument("--workers", type=_integer("workers"), default=2, help="evaluation processes (default 2)")
         p.add_argument("--data-dir", help="generated scenes and navmesh caches (default: the run's or runs/data)")
         p.add_argument("--sim", help="motion model: kinematic or dynamic (the iGibson side); default: the run's")

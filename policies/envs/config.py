@@ -7,6 +7,7 @@ from typing import NamedTuple
 
 from crowd.orca import PEDESTRIAN_MODELS, OrcaSettings
 from crowd.pedestrians import CrowdSettings
+from policies.config import INT_RANGES
 from policies.envs.challenge import CAMERAS
 from policies.envs.dynamic_robot import SIMS, DynamicRobotSettings
 from policies.envs.episode_source import EPISODE_ORDERS, SCENE_ORDERS
@@ -70,7 +71,8 @@ class NavEnvConfig:
         One of ``policies.envs.tasks.TASKS``: "pointnav", "socialnav" or "interactivenav" (movable
         objects along the shortest path, ``interactive``).
     pedestrians : int or None
-        Pedestrians per episode, 0..100; None = the task's default (pointnav 0, socialnav 3).
+        Pedestrians per episode, 0..100 (``policies.config.INT_RANGES["pedestrians"]``, the one limit the
+        command line and the augment specs check too); None = the task's default (pointnav 0, socialnav 3).
         Dynamic obstacle augmentation: e.g. 6 in training. ``NavEnv.set_pedestrian_count`` changes it.
     seed : int
         Seed of the first reset without a seed and of the scene schedule, >= 0.
@@ -200,7 +202,7 @@ class NavEnvConfig:
                 "(use NavMeshSettings.for_robot(robot))"
             )
         if self.pedestrians is not None:
-            _integer("pedestrians", self.pedestrians, 0, 100)
+            _integer("pedestrians", self.pedestrians, *INT_RANGES["pedestrians"])
         _integer("seed", self.seed, 0, 2**64 - 1)
         _integer("episodes_per_scene", self.episodes_per_scene, 1, 10**9)
         _integer("scene_cache_size", self.scene_cache_size, 1, 10**4)

@@ -10,9 +10,10 @@ Episodes
 - From a Habitat PointNav ``.json.gz`` (``scenekit.episodes.load_episodes``): each episode's
   ``scene_id`` is matched to a configured scene by its name (the file name up to the first dot,
   ``data/gibson/Adrian.glb`` -> ``Adrian``). When a scene is loaded, all its episodes are
-  validated (start and goal navigable, same island; ``validate_episode``), so a goal on another
-  island fails at once with an :class:`~scenekit.episodes.EpisodeError` naming the file, the
-  episode and the scene.
+  validated (``validate_episodes``: start and goal navigable, same island, a stored geodesic distance
+  -- SPL's shortest path -- matching the navmesh's), so a goal on another island or a wrong geodesic
+  fails at once with one :class:`~scenekit.episodes.EpisodeError` naming the file and every bad
+  episode with its problem.
 - Or sampled on the fly with Habitat's rules (``scenekit.episodes.generate_episodes``), from a
   generator derived from (seed, scene id, episode index) (:func:`scenekit.seeding.episode_stream_rng`).
 
@@ -45,6 +46,7 @@ from scenekit.episodes import (
     generate_episodes,
     load_episodes,
     validate_episode,
+    validate_episodes,
 )
 from scenekit.navmesh import NavMeshSettings, build_navmesh
 from scenekit.navmesh.cache import ensure_navmesh, scene_name
@@ -226,13 +228,10 @@ class EpisodeSource:
         return SceneAssets(scene_id, path, scene, navmesh, self._make_depth(scene), episodes)
 
     def _validate(self, episodes: list[PointNavEpisode], navmesh) -> None:
-        if not episodes:
-            return
-        starts = navmesh.island_of(np.stack([ep.start_position for ep in episodes]))
-        goals = navmesh.island_of(np.stack([ep.goal_position for ep in episodes]))
-        bad = np.flatnonzero((starts < 0) | (goals < 0) | (starts != goals))
-        for k in bad[:1]:
-            validate_episode(episodes[int(k)], navmesh, label=f"{self.episodes_file}: ")
+        """Every episode of the scene on its navmesh (``validate_episodes``: scene, navigable start and
+        goal on one island, the stored geodesic SPL uses); one EpisodeError naming the file and the bad ones."""
+        if episodes:
+            validate_episodes(episodes, navmesh, label=f"{self.episodes_file}: ")
 
     # ----------------------------------------------------------------- episodes
     @property

@@ -14,7 +14,9 @@ Stages, in the order ``policies train`` / ``policies eval`` call them:
 
 Scenes: ``--scenes`` names a dataset card (``procgen-mini``, or a ``.yaml`` path) whose split lists
 the scene ids, or a folder of meshes: its sub-folder named like the split when there is one
-(``scans/train/``, ``scans/val1/``), else every mesh under it (for any split).
+(``scans/train/``, ``scans/val1/``), else every mesh under it, for any split, with a one-line warning
+(training and evaluating on the same scenes). A scene id is the mesh's file name up to the first dot;
+two meshes of one name are refused, naming both.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import hashlib
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -83,9 +86,14 @@ def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | N
     ------
     ConfigError
         Unknown card or folder, a split the card does not have (its splits are listed), an empty
-        folder, more scenes asked for than the split holds.
+        folder, two meshes of one scene name (both named), more scenes asked for than the split holds.
+
+    Warns
+    -----
+    UserWarning
+        A folder without split sub-folders (used whole for every split), once a process.
     """
-    from scenekit.navmesh.cache import find_meshes, scene_name
+    from scenekit.navmesh.cache import find_meshes
     from scenekit.procgen.dataset_card import CARDS_DIR, DatasetCardError, load_card
 
     path, data_dir = Path(scenes), Path(data_dir)
@@ -98,10 +106,15 @@ def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | N
         meshes = find_meshes(root)
         if not meshes:
             raise ConfigError(f"scenes folder {root}: no mesh files (.glb .gltf .obj .ply .stl)")
-        by_name = {}
-        for mesh in meshes:
-            by_name.setdefault(scene_name(mesh), mesh)
+        by_name = _by_scene_name(meshes)
         ids = tuple(sorted(by_name))
+        if root == path:
+            warnings.warn(  # stacklevel 1: one warning a process, however many callers resolve the set
+                f"scenes folder {path}: no split sub-folders ({'/, '.join(SPLIT_FOLDERS)}/); all its {len(ids)} "
+                f"scenes are used for split {split!r}, as for every split (add split folders to keep the "
+                "evaluation scenes out of training)",
+                stacklevel=1,
+            )
         digest = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:8]
         navmesh_dir = data_dir / "navmesh" / f"{path.resolve().name}-{digest}"
         files = {i: str(by_name[i]) for i in ids}
@@ -127,6 +140,26 @@ def resolve_scenes(scenes: str, split: str, data_dir: str | Path, limit: int | N
             raise ConfigError(f"--num-train-scenes {limit}: split {split!r} of {label} holds only {len(ids)} scenes")
         ids = ids[:limit]
     return SceneSet(str(scenes), label, split, ids, tuple(files[i] for i in ids), str(navmesh_dir), card_path)
+
+
+def _by_scene_name(meshes: list[Path]) -> dict[str, Path]:
+    """Scene id -> mesh file; two meshes with one scene name (``room.glb`` and ``room.obj``, or
+    ``a/room.glb`` and ``b/room.glb``) would share a scene id and a navmesh: ConfigError naming both."""
+    from scenekit.navmesh.cache import scene_name, shared_names
+
+    refused = shared_names(meshes)  # same folder: scenekit's message
+    if refused:
+        more = f" (and {len(refused) - 2} more meshes like it)" if len(refused) > 2 else ""
+        raise ConfigError(f"{refused[min(refused)]}{more}")
+    by_name: dict[str, Path] = {}
+    for mesh in meshes:
+        other = by_name.setdefault(scene_name(mesh), mesh)
+        if other != mesh:
+            raise ConfigError(
+                f"{mesh}: scene name {scene_name(mesh)!r} is also that of {other} (a scene id is the file "
+                "name up to the first dot; they would share one scene id and one navmesh); rename one"
+            )
+    return by_name
 
 
 @contextlib.contextmanager

@@ -3,8 +3,10 @@
 :meth:`EvalRequest.from_args` turns ``policies eval`` / ``policies select`` arguments into a request
 (run folder, checkpoint, task, scenes, split, episodes file; no scene, episode or environment is
 made, the checkpoints are loaded once to check them); a bad one raises
-:class:`policies.errors.UsageError`. :func:`pick_checkpoint` resolves ``--checkpoint``; a corrupt
-checkpoint or ``selected.json`` is refused here, naming the file (:func:`check_checkpoint`, :func:`read_selected`).
+:class:`policies.errors.UsageError`. ``--episodes N`` (how many are generated, default
+:data:`DEFAULT_EPISODES`) and ``--episodes-file`` (all its episodes are run) exclude each other.
+:func:`pick_checkpoint` resolves ``--checkpoint``; a corrupt checkpoint or ``selected.json`` is refused
+here, naming the file (:func:`check_checkpoint`, :func:`read_selected`).
 """
 
 from __future__ import annotations
@@ -21,7 +23,10 @@ from policies.evaluate.episodes import BASELINES
 from policies.train.checkpoints import CHECKPOINT_NAME, checkpoints, latest_checkpoint
 from scenekit.settings import check_int
 
-__all__ = ["EvalRequest", "check_checkpoint", "pick_checkpoint", "read_selected", "resolve_run"]
+__all__ = ["DEFAULT_EPISODES", "EvalRequest", "check_checkpoint", "pick_checkpoint", "read_selected", "resolve_run"]
+
+DEFAULT_EPISODES = 100
+"""Episodes generated for an evaluation without ``--episodes`` or ``--episodes-file``."""
 
 
 def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
@@ -69,7 +74,7 @@ class EvalRequest:
     task: str
     depth_size: int
     out_dir: str
-    episodes: int = 100
+    episodes: int = DEFAULT_EPISODES
     pedestrians: int | None = None
     seed: int = 0
     workers: int = 2
@@ -119,6 +124,11 @@ class EvalRequest:
         if run is not None and depth is not None and depth != run.depth_size:
             raise UsageError(f"--depth-size {depth}: the run was trained on {run.depth_size} px frames")
         if args.episodes_file is not None:
+            if args.episodes is not None:
+                raise UsageError(
+                    f"--episodes {args.episodes} and --episodes-file {args.episodes_file}: give one (the file's "
+                    "episodes are all run; --episodes sets how many are generated without it)"
+                )
             check_episodes_file(args.episodes_file)
         if run is not None:  # the last check (torch), before any scene or episode: a corrupt one is named
             for path in checkpoints(run_dir) if select else [checkpoint]:
@@ -152,7 +162,7 @@ class EvalRequest:
             task=task,
             depth_size=run.depth_size if run else (depth or 64),
             out_dir=str(out),
-            episodes=args.episodes,
+            episodes=DEFAULT_EPISODES if args.episodes is None else args.episodes,
             pedestrians=args.pedestrians,
             seed=args.seed,
             workers=args.workers,

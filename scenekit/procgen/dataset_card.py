@@ -54,6 +54,8 @@ DISJOINT_SPLITS = (
     ("val1", "test"),
     ("val2", "test"),
 )
+#: The most scenes a card may hold (its scene ids are listed whole when it is checked).
+MAX_COUNT = 100_000
 REQUIRED_KEYS = ("name", "style", "seed", "count", "splits")
 OPTIONAL_KEYS = ("description", "recipe")
 RECIPE_KEYS = ("target_triangles", "settings")
@@ -205,7 +207,8 @@ def load_card(path: str | Path) -> DatasetCard:
     Raises
     ------
     DatasetCardError
-        Missing file, bad YAML, unknown or missing keys, bad style/seed/count/recipe,
+        Missing file, a file that is no text or bad YAML (one line: the problem and where),
+        unknown or missing keys, bad style/seed/count/recipe,
         unknown split names, scene ids not in the dataset, repeated ids, overlapping splits
         (:data:`DISJOINT_SPLITS`: train, val/val1/val2 and test; test may repeat train), or
         val1/val2 lying outside val. The message names the file and the shared scenes.
@@ -218,9 +221,21 @@ def load_card(path: str | Path) -> DatasetCard:
         raise DatasetCardError(f"{path}: no such card file (cards in {CARDS_DIR}: {', '.join(shipped) or 'none'})")
     try:
         data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise DatasetCardError(f"{path}: cannot read YAML ({exc})") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise DatasetCardError(f"{path}: cannot read the card: {_read_problem(exc)}") from None
     return card_from_dict(data, path)
+
+
+def _read_problem(error: Exception) -> str:
+    """One line on why a card file could not be read (PyYAML's own message spans several lines)."""
+    if isinstance(error, UnicodeDecodeError):
+        return f"not a text file (byte {error.start} is no UTF-8)"
+    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
+    if problem and mark is not None:
+        return f"bad YAML: {problem} at line {mark.line + 1}, column {mark.column + 1}"
+    if isinstance(error, yaml.YAMLError):
+        return f"bad YAML: {' '.join(str(error).split())}"
+    return " ".join(str(error).split())
 
 
 def card_from_dict(data: object, path: Path | None = None) -> DatasetCard:
@@ -251,8 +266,8 @@ def card_from_dict(data: object, path: Path | None = None) -> DatasetCard:
     seed, count = data["seed"], data["count"]
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         fail(f"seed must be an int >= 0, got {seed!r}")
-    if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-        fail(f"count must be an int >= 1, got {count!r}")
+    if isinstance(count, bool) or not isinstance(count, int) or not 1 <= count <= MAX_COUNT:
+        fail(f"count must be an int in [1, {MAX_COUNT}], got {count!r}")
     recipe = _recipe(data.get("recipe") or {}, style, fail)
     splits = _splits(data["splits"], count, fail)
     return DatasetCard(name, description.strip(), style, seed, count, recipe, types.MappingProxyType(splits), path)

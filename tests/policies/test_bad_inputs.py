@@ -97,6 +97,7 @@ def both(*spoils):
 
 
 A_FILE = write("afile", "not a folder\n")
+TRIANGLE = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n"  # resolving the scenes reads no mesh
 CKPT2 = "{run}/checkpoints/model_0002.pt"
 EVAL = ["--episodes", "1", "--workers", "0", "--quiet"]
 
@@ -368,9 +369,39 @@ CASES += [
     ),
     Case(
         "episodes-file-not-episodes",
-        ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", *EVAL],
+        ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", *EVAL[2:]],
         ["--episodes-file {tmp}/episodes.json.gz: not a Habitat episodes file"],
         write("episodes.json.gz", "not gzip, not json\n"),
+    ),
+    Case(  # --episodes would be ignored: the file's episodes are all run
+        "eval-episodes-and-episodes-file",
+        ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", *EVAL],
+        ["--episodes 1 and --episodes-file {tmp}/episodes.json.gz: give one"],
+        write("episodes.json.gz", "any\n"),
+    ),
+    Case(
+        "select-episodes-and-episodes-file",
+        ["select", "{run}", "--episodes-file", "{tmp}/episodes.json.gz", "--episodes", "7", "--workers", "0"],
+        ["--episodes 7 and --episodes-file {tmp}/episodes.json.gz: give one"],
+        write("episodes.json.gz", "any\n"),
+    ),
+    Case(
+        "train-scenes-card-binary",
+        ["train", "--out", "{tmp}/new", "--scenes", "{tmp}/card.yaml"],
+        ["{tmp}/card.yaml: cannot read the card: not a text file (byte 0 is no UTF-8)"],
+        lambda run, tmp: (tmp / "card.yaml").write_bytes(b"\x89PNG\r\n\x1a\n\xb3\xff"),
+    ),
+    Case(
+        "eval-scenes-card-bad-yaml",
+        ["eval", "{run}", "--scenes", "{tmp}/card.yaml", *EVAL],
+        ["{tmp}/card.yaml: cannot read the card: bad YAML: expected ',' or ']'", "at line 2, column 6"],
+        write("card.yaml", "name: [tiny\nstyle: cad\n"),
+    ),
+    Case(
+        "train-scenes-folder-with-two-meshes-of-one-name",
+        ["train", "--out", "{tmp}/new", "--scenes", "{tmp}/scans"],
+        ["{tmp}/scans/train/apt.obj: scene name 'apt' is also that of apt.ply in the same folder"],
+        both(write("scans/train/apt.obj", TRIANGLE), write("scans/train/apt.ply", "ply\n")),
     ),
     Case(
         "eval-a-torchscript-export-as-checkpoint",

@@ -21,9 +21,11 @@ UNBOUNDED_DISTANCE = "A Box observation space maximum value is infinity"
 
 @pytest.fixture(scope="module")
 def where(tmp_path_factory):
-    """Keyword arguments of gymnasium.make for a one-room scene folder (any split) and its own data dir."""
+    """Keyword arguments of gymnasium.make for a scene folder with one room in its train split and its own
+    data dir (a folder without split folders would warn that it is used for every split)."""
     root = tmp_path_factory.mktemp("gym")
-    return {"scenes": str(write_room(root / "scenes")), "split": "train", "data_dir": str(root / "data")}
+    write_room(root / "scenes" / "train")
+    return {"scenes": str(root / "scenes"), "split": "train", "data_dir": str(root / "data")}
 
 
 def make(env_id="dynnav/PointNav-v0", where=None, **kwargs):

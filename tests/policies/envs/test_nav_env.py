@@ -363,6 +363,21 @@ def test_a_goal_on_another_island_names_the_episode(scenes, tmp_path):
         NavEnv(config(scenes, ("two_rooms",))).reset(options={"episode": across})
 
 
+def test_every_file_episode_whose_stored_geodesic_contradicts_the_navmesh_is_named(scenes, tmp_path):
+    good = [corridor_episode(1.0, 6.0, episode_id="1"), corridor_episode(2.0, 4.0, episode_id="2")]
+    long = dataclasses.replace(corridor_episode(1.0, 6.0, episode_id="7"), geodesic_distance=20.0)
+    longer = dataclasses.replace(corridor_episode(1.0, 7.0, episode_id="9"), geodesic_distance=8.5)
+    path = save_episodes([good[0], long, good[1], longer], tmp_path / "wrong.json.gz")
+    env = NavEnv(config(scenes, episodes=str(path)))
+    with pytest.raises(EpisodeError) as raised:
+        env.reset()
+    message = str(raised.value)
+    assert message.startswith(f"{path}: 2 of 4 episodes cannot be used") and "\n" not in message, message
+    assert "episode 7 (scene corridor.ply): stored geodesic_distance 20 m contradicts the navmesh's 5.00 m" in message
+    assert "episode 9 (scene corridor.ply): stored geodesic_distance 8.5 m contradicts the navmesh's 6.00 m" in message
+    assert "episode 1 " not in message and "episode 2 " not in message
+
+
 def test_an_episode_of_an_unknown_scene_lists_the_configured_ones(scenes, tmp_path):
     stray = PointNavEpisode("3", "elsewhere.glb", np.zeros(3), 0.0, np.ones(3))
     path = save_episodes([stray], tmp_path / "stray.json.gz")
@@ -416,6 +431,17 @@ def test_bad_config_values_list_the_choices():
     with pytest.raises(NavEnvError, match="pedestrians"):
         NavEnvConfig(pedestrians=-2)
     assert NavEnvConfig.from_dict({"depth": {"width": 64}, "task_settings": {"max_steps": 9}}).depth.width == 64
+
+
+def test_the_pedestrian_limit_is_the_one_of_the_command_line_and_augment_specs(monkeypatch):
+    from policies.config import INT_RANGES
+
+    assert NavEnvConfig(pedestrians=100).pedestrians == 100
+    with pytest.raises(NavEnvError, match=r"NavEnvConfig.pedestrians: expected an int in \[0, 100\], got 101"):
+        NavEnvConfig(pedestrians=101)
+    monkeypatch.setitem(INT_RANGES, "pedestrians", (0, 7))  # one table: a change reaches NavEnvConfig
+    with pytest.raises(NavEnvError, match=r"NavEnvConfig.pedestrians: expected an int in \[0, 7\], got 8"):
+        NavEnvConfig(pedestrians=8)
 
 
 def test_the_pybullet_camera_draws_the_actors_it_is_given(scenes):

@@ -83,7 +83,8 @@ def test_a_card_reads_back_its_fields(tmp_path):
         ({"seed": None, "drop": "seed"}, "missing key.* seed"),
         ({"style": "photoreal"}, "unknown apartment style 'photoreal'; valid styles: scan, cad"),
         ({"seed": -2}, "seed must be an int >= 0"),
-        ({"count": 0}, "count must be an int >= 1"),
+        ({"count": 0}, r"count must be an int in \[1, 100000\], got 0"),
+        ({"count": 10**11}, r"count must be an int in \[1, 100000\], got 100000000000"),  # not listed whole
         ({"name": "a b"}, "name must be a word"),
         ({"recipe": {"target": 5}}, "unknown recipe key.* target.* valid: target_triangles"),
         ({"recipe": {"target_triangles": 0}}, "target_triangles must be an int >= 1"),
@@ -135,12 +136,36 @@ def test_test_may_repeat_train_but_no_other_splits_overlap(tmp_path):
 
 
 def test_unreadable_cards_raise_card_errors(tmp_path):
-    with pytest.raises(DatasetCardError, match="cannot read YAML"):
+    with pytest.raises(DatasetCardError, match="cannot read the card: bad YAML"):
         load_card(write(tmp_path, "name: [unclosed\n"))
     with pytest.raises(DatasetCardError, match="must be a mapping"):
         load_card(write(tmp_path, "- a list\n"))
     with pytest.raises(DatasetCardError, match="no such card file .*procgen-mini"):
         load_card(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize(
+    "content, message",
+    [
+        (b"\x89PNG\r\n\x1a\n\xb3\xff", "cannot read the card: not a text file (byte 0 is no UTF-8)"),
+        (
+            b"name: [tiny\nstyle: cad\n",
+            "cannot read the card: bad YAML: expected ',' or ']', but got ':' at line 2, column 6",
+        ),
+        (b"name: tiny\x00\n", "cannot read the card: bad YAML: unacceptable character #x0000"),
+        (
+            b"name:\ttiny\n",
+            "cannot read the card: bad YAML: found character '\\t' that cannot start any token at line 1",
+        ),
+    ],
+    ids=["binary", "unclosed-list", "nul-byte", "tab"],
+)
+def test_a_binary_or_bad_yaml_card_is_one_line_naming_the_file_and_the_problem(tmp_path, content, message):
+    path = tmp_path / "card.yaml"
+    path.write_bytes(content)
+    with pytest.raises(DatasetCardError) as info:
+        load_card(path)
+    assert str(info.value).startswith(f"{path}: {message}") and "\n" not in str(info.value), str(info.value)
 
 
 def test_an_unknown_split_lists_the_card_splits(tmp_path):
