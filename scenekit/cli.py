@@ -161,7 +161,7 @@ def _floor_option(text: str) -> str:
 
 
 def cmd_topdown(args) -> int:
-    from scenekit.episodes import EpisodeError, load_episodes
+    from scenekit.episodes import EpisodeError, load_episodes, validate_episode
     from scenekit.topdown import TopdownError, floor_levels, map_size, render_topdown
 
     _, navmesh = _load_navmesh_or_scene(args.target, args)
@@ -173,6 +173,7 @@ def cmd_topdown(args) -> int:
         if not matches:
             raise EpisodeError(f"{args.episodes}: no episode with id {args.episode!r}")
         ep = matches[0]
+        validate_episode(ep, navmesh, label=f"{args.episodes}: ")  # another scene's: "scene id mismatch"
         start, goal = ep.start_position, ep.goal_position
         path = navmesh.shortest_path(start, goal)
     map_size(navmesh, args.pixels_per_meter, option="--pixels-per-meter")  # before drawing anything

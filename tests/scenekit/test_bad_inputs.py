@@ -8,9 +8,11 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from scenekit.cli import main
+from scenekit.episodes import PointNavEpisode, save_episodes
 from tests.meshes import room_boxes, write_boxes
 
 #: A line the CLI reports a problem with: ``scenekit: error: ...``, ``scenekit: failed: ...`` (one scene of a
@@ -50,6 +52,12 @@ def _inputs(d: Path) -> dict[str, str]:
     (d / "truncated.json.gz").write_bytes(gzip.compress(raw)[:200])
     (d / "empty.json.gz").write_bytes(b"")
     (d / "noepisodes.json").write_text('{"episodes": []}')
+    away = PointNavEpisode("4", "flat.glb", np.array([20.0, 20.0, 0.0]), 0.0, np.array([23.0, 20.0, 0.0]))
+    save_episodes([away], d / "otherscene.json.gz")  # navigable in flat.glb, not in room.ply
+    wrong = PointNavEpisode(
+        "5", "room.ply", np.array([1.0, 2.0, 0.0]), 0.0, np.array([4.0, 2.0, 0.0]), geodesic_distance=9.0
+    )
+    save_episodes([wrong], d / "wronggeodesic.json.gz")  # 3 m straight across the room
     return {
         "room": str(d / "rooms" / "room.ply"),
         "rooms": str(d / "rooms"),
@@ -59,6 +67,7 @@ def _inputs(d: Path) -> dict[str, str]:
         "linked": str(d / "linked"),
         "navmesh": str(navmesh),
         **{_key(name): str(d / name) for name in ("truncated.json.gz", "empty.json.gz", "noepisodes.json")},
+        **{_key(name): str(d / name) for name in ("otherscene.json.gz", "wronggeodesic.json.gz")},
         "missing": str(d / "missing"),
         "file": str(d / "notes.txt"),
         "out": str(d / "out"),
@@ -112,6 +121,20 @@ CASES = [
         "topdown {room} --out {png} --episodes {noepisodes_json} --episode 1",
         "{noepisodes_json}",
         "holds no episodes",
+        1,
+    ),
+    (
+        "topdown-episode-of-another-scene",
+        "topdown {room} --out {png} --episodes {otherscene_json_gz} --episode 4",
+        "{otherscene_json_gz}: episode 4 (scene flat.glb)",
+        "belongs to scene 'flat', not 'room' \\(scene id mismatch",
+        1,
+    ),
+    (
+        "topdown-episode-with-a-wrong-geodesic",
+        "topdown {room} --out {png} --episodes {wronggeodesic_json_gz} --episode 5",
+        "{wronggeodesic_json_gz}: episode 5 (scene room.ply)",
+        "stored geodesic_distance 9 m contradicts the navmesh's 3.00 m",
         1,
     ),
     # episodes
