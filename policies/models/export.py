@@ -8,8 +8,10 @@ stop, where a learned stop head gives p >= 0.5).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import json
+import os
 from pathlib import Path
 from typing import Mapping
 
@@ -79,16 +81,16 @@ def export_policy(model: DepthLSTMModel, path: str | Path, metadata: Mapping | N
     Load with ``torch.jit.load(path)`` (torch alone: no dynnav, no rsl-rl); call
     ``policy(depth, state, hidden)`` as :class:`DeterministicPolicy`. Tracing records the augment's
     evaluation transform. ``metadata`` (JSON-able) is stored as the extra file ``dynnav.json``
-    (``torch.jit.load(path, _extra_files={"dynnav.json": ""})``).
+    (``torch.jit.load(path, _extra_files={"dynnav.json": ""})``). The file is written whole or not at
+    all (a temporary beside it, renamed), as by :func:`export_onnx`.
     """
     policy = DeterministicPolicy(model).cpu()
     example = (torch.rand(1, *policy.depth_shape), torch.zeros(1, policy.state_dim), policy.initial_hidden(1))
     with torch.no_grad():
         traced = torch.jit.trace(policy, example)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     extra = {} if metadata is None else {METADATA_NAME: json.dumps(dict(metadata), sort_keys=True)}
-    traced.save(str(path), _extra_files=extra)
+    with _replaced_whole(path) as temporary:
+        traced.save(str(temporary), _extra_files=extra)
     return traced
 
 
@@ -111,7 +113,6 @@ def export_onnx(model: DepthLSTMModel, path: str | Path, metadata: Mapping | Non
     policy = DeterministicPolicy(model).cpu()
     example = (torch.rand(1, *policy.depth_shape), torch.zeros(1, policy.state_dim), policy.initial_hidden(1))
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     registry = logging.getLogger("torch.onnx._internal.exporter._registration")  # "torchvision is not installed"
     level = registry.level
     registry.setLevel(logging.ERROR)
@@ -134,8 +135,24 @@ def export_onnx(model: DepthLSTMModel, path: str | Path, metadata: Mapping | Non
     if metadata is not None:
         entry = proto.metadata_props.add()
         entry.key, entry.value = METADATA_NAME, json.dumps(dict(metadata), sort_keys=True)
-    onnx.save_model(proto, str(path))
+    with _replaced_whole(path) as temporary:
+        onnx.save_model(proto, str(temporary))
     return path
+
+
+@contextlib.contextmanager
+def _replaced_whole(path: str | Path):
+    """Yields a temporary ``.STEM.PID.tmp.SUFFIX`` beside ``path`` to write (the suffix kept: onnx picks the
+    format by it); renamed onto ``path`` when the block ends, removed when it raises (an interrupted
+    export leaves no partial file, and an older file at ``path`` stays whole)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        yield temporary
+        os.replace(temporary, path)
+    finally:
+        temporary.unlink(missing_ok=True)
 
 
 def load_checkpoint_model(

@@ -227,3 +227,33 @@ def test_bad_export_arguments_fail_in_one_line(args, message, run, tmp_path, cap
     assert not (tmp_path / "x").exists()
     assert main(["export", str(tmp_path / "none"), "--format", "onnx", "--out", str(tmp_path / "x")]) == 2
     assert "no such run folder or checkpoint file" in capsys.readouterr().err
+
+
+def _interrupted_writer(real, monkeypatch):
+    """A save that writes half a file at the path it is given, then is interrupted (Ctrl-C)."""
+
+    def save(*args, **kwargs):
+        target = next(a for a in args if isinstance(a, str))
+        with open(target, "wb") as handle:
+            handle.write(b"half an export")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(*real, save)
+
+
+@pytest.mark.parametrize("kind, suffix", [("torchscript", "pt"), ("onnx", "onnx")])
+def test_an_interrupted_export_leaves_the_previous_file_whole_and_no_partial_file(
+    kind, suffix, run, tmp_path, capsys, monkeypatch
+):
+    import onnx
+
+    out = tmp_path / f"policy.{suffix}"
+    assert main(["export", str(run), "--format", kind, "--out", str(out)]) == 0
+    before = out.read_bytes()
+    _interrupted_writer(
+        (torch.jit.ScriptModule, "save") if kind == "torchscript" else (onnx, "save_model"), monkeypatch
+    )
+    assert main(["export", str(run), "--format", kind, "--out", str(out), "--checkpoint", "model_0001"]) == 130
+    assert "policies: interrupted" in capsys.readouterr().err
+    assert out.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]  # no temporary left behind
