@@ -67,7 +67,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 
 from policies.envs import NavEnv, NavEnvConfig  # noqa: E402
-from policies.envs.interactive import points_along  # noqa: E402
+from policies.envs.placement import points_along  # noqa: E402
 from scenekit.episodes import generate_episodes, save_episodes  # noqa: E402
 from scenekit.navmesh import NavMeshSettings  # noqa: E402
 from scenekit.navmesh.cache import ensure_navmesh  # noqa: E402

@@ -5,10 +5,11 @@ Modules: ``config`` (NavEnvConfig), ``scenes`` (the scenes of a split, navmesh c
 episodes, env configs), ``factory`` (the picklable ``make_env`` of the training envs), ``proxy`` (the
 static collision proxy), ``world`` (sliding motion), ``tasks`` (reward, success, metrics),
 ``episode_source`` (scenes and episodes), ``interactive`` (InteractiveNav's objects: catalog,
-placement, drawing), ``push_world`` (their pybullet dynamics), ``dynamic_robot`` / ``dynamic_world``
-(``sim="dynamic"``: the wheeled LoCoBot in pybullet), ``challenge`` (the iGibson 2021 camera, STL,
-PSC), ``pybullet_camera`` (a pybullet ``DepthSource``), ``nav_env`` (the environment), ``vec_env`` /
-``workers`` (worker processes), ``fake`` (a cheap synthetic VecEnv for tests and benches).
+settings, drawing), ``placement`` (their placement along the shortest path), ``push_world`` (their
+pybullet dynamics), ``dynamic_robot`` / ``dynamic_world`` (``sim="dynamic"``: the wheeled LoCoBot in
+pybullet), ``challenge`` (the iGibson 2021 camera, STL, PSC), ``pybullet_camera`` (a pybullet
+``DepthSource``), ``nav_env`` (the environment), ``vec_env`` / ``workers`` (worker processes), ``fake``
+(a cheap synthetic VecEnv for tests and benches).
 
 Names are imported on first use, so ``policies.envs.tasks`` or ``policies.envs.scenes`` load
 without pybullet or open3d.

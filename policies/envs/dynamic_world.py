@@ -48,7 +48,8 @@ from policies.envs.dynamic_robot import (
     robot_shapes,
     wheel_targets,
 )
-from policies.envs.interactive import InteractiveSettings, Placement
+from policies.envs.interactive import InteractiveSettings
+from policies.envs.placement import Placement
 from policies.envs.proxy import CollisionProxy
 from policies.envs.push_world import _AGENT, _OBJECT, _STATIC, PushStep, PushWorld
 from scenekit.robot import LOCOBOT, RobotSpec

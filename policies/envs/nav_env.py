@@ -62,7 +62,7 @@ class NavEnv:
     metrics (success, SPL, ...) on the last step. Calling ``step`` after the end raises.
 
     InteractiveNav (``task="interactivenav"``): movable objects are placed along the shortest path at
-    reset (:mod:`policies.envs.interactive`), drawn by the camera and pushed by the agent through
+    reset (:mod:`policies.envs.placement`), drawn by the camera and pushed by the agent through
     pybullet dynamics (:mod:`policies.envs.push_world`); observations, reward and success are
     PointNav's, ``info["episode"]`` adds the disturbance metrics, Effort Efficiency and INS, and each
     step's ``info`` has ``object_positions`` (k, 3), ``object_contact_force`` (N) and
@@ -296,7 +296,7 @@ class NavEnv:
         objects = self.objects
         placement = None
         if objects is not None:
-            from policies.envs.interactive import place_objects
+            from policies.envs.placement import place_objects
 
             shortest = episode.geodesic_distance if math.isfinite(episode.geodesic_distance) else geodesic
             placement = place_objects(

@@ -63,7 +63,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from policies.envs.interactive import InteractiveError, InteractiveSettings, Placement, drawing, in_view
+from policies.envs.interactive import InteractiveError, InteractiveSettings, drawing, in_view
+from policies.envs.placement import Placement
 from policies.envs.proxy import CollisionProxy
 from policies.envs.tasks import GRAVITY
 from policies.envs.world import World, disconnect_client, proxy_boxes, pybullet_client

@@ -16,9 +16,8 @@ from policies.envs.interactive import (
     InteractiveSettings,
     in_view,
     object_actors,
-    place_objects,
-    points_along,
 )
+from policies.envs.placement import place_objects, points_along
 from policies.envs.tasks import (
     InteractiveNavTask,
     StepFacts,

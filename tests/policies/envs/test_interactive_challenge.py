@@ -17,9 +17,8 @@ from policies.envs.interactive import (
     HEAVY,
     InteractiveError,
     InteractiveSettings,
-    Placement,
-    place_objects,
 )
+from policies.envs.placement import Placement, place_objects
 from policies.envs.proxy import build_collision_proxy
 from scenekit.episodes import EpisodeSettings
 from scenekit.navmesh import build_navmesh
