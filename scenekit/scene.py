@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from scenekit.settings import check_numbers
+
 SUPPORTED_SUFFIXES = (".glb", ".gltf", ".obj", ".ply", ".stl")
 UP_CHOICES = ("auto", "y", "z")
 
@@ -120,7 +122,8 @@ class Scene:
         if not isinstance(name, str) or not name:
             raise SceneError(f"Scene.from_arrays: name must be a non-empty str, got {name!r}")
         label = f"<arrays {name}>"
-        vertices = _numbers(vertices, label, "vertices", "an (n, 3) array of numbers (meters)").astype(np.float64)
+        expected = "an (n, 3) array of numbers (meters)"
+        vertices = check_numbers(label, "vertices", vertices, expected, SceneError).astype(np.float64)
         faces = _as_faces(faces, label)
         _check_arrays(vertices, faces, label)
         vertices, faces = _clean(vertices, faces, label)
@@ -293,21 +296,10 @@ def _read_flat(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return vertices, np.concatenate(faces)
 
 
-def _numbers(value, label: str, name: str, expected: str) -> np.ndarray:
-    """``value`` as an array of ints or floats; a SceneError (not numpy's) for anything else."""
-    try:
-        array = np.asarray(value)
-        if array.dtype == object or array.dtype.kind not in "iuf":
-            raise TypeError(f"dtype {array.dtype}")
-    except (TypeError, ValueError) as exc:
-        raise SceneError(f"{label}: {name} must be {expected}, got {type(value).__name__} ({exc})") from None
-    return array
-
-
 def _as_faces(faces, label: str) -> np.ndarray:
     """``faces`` as an int64 array; a SceneError for non-numbers, booleans and non-integer indices
     (which ``astype`` would silently truncate)."""
-    array = _numbers(faces, label, "faces", "an (m, 3) array of integer vertex indices")
+    array = check_numbers(label, "faces", faces, "an (m, 3) array of integer vertex indices", SceneError)
     if array.dtype.kind == "f":
         fractional = ~np.isfinite(array) | (array != np.round(array))
         if fractional.any():

@@ -22,7 +22,7 @@ from dataclasses import fields
 
 import numpy as np
 
-__all__ = ["check_choice", "check_int", "check_real", "checked_keys"]
+__all__ = ["check_choice", "check_int", "check_numbers", "check_real", "checked_keys"]
 
 
 def checked_keys(
@@ -92,3 +92,19 @@ def check_choice(owner: str, name: str, value: object, choices: Collection, erro
     if value not in choices:
         raise error(f"{owner}.{name}: expected one of {list(choices)}, got {value!r}")
     return value
+
+
+def check_numbers(where: str, name: str, value: object, expected: str, error: type[Exception]) -> np.ndarray:
+    """``np.asarray(value)`` if it is an array of ints or floats (any shape; bools, strings, objects and ragged
+    nests are not); else ``error("WHERE: NAME must be EXPECTED, got TYPE (why)")``, not numpy's own error.
+
+    The one numeric-array check of scenekit's public arrays (``Scene.from_arrays`` raises SceneError,
+    the ``NavMesh`` queries NavMeshError).
+    """
+    try:
+        array = np.asarray(value)
+        if array.dtype == object or array.dtype.kind not in "iuf":
+            raise TypeError(f"dtype {array.dtype}")
+    except (TypeError, ValueError) as exc:
+        raise error(f"{where}: {name} must be {expected}, got {type(value).__name__} ({exc})") from None
+    return array

@@ -47,7 +47,7 @@ from scenekit.navmesh.heightfield import (
 )
 from scenekit.navmesh.pathfinder import PathFinder
 from scenekit.robot import LOCOBOT, RobotSpec
-from scenekit.settings import check_real, checked_keys
+from scenekit.settings import check_numbers, check_real, checked_keys
 
 __all__ = [
     "NavMeshSettings",
@@ -713,13 +713,7 @@ class NavMesh:
 
 def _numbers(value, what: str, name: str, unit: str = "meters") -> np.ndarray:
     """``value`` as a float64 array, or a NavMeshError naming the call and the argument."""
-    try:
-        array = np.asarray(value)
-        if array.dtype == object or array.dtype.kind not in "iuf":
-            raise TypeError(f"dtype {array.dtype}")
-        return array.astype(np.float64)
-    except (TypeError, ValueError) as exc:
-        raise NavMeshError(f"{what}: {name} must be numbers ({unit}), got {type(value).__name__} ({exc})") from None
+    return check_numbers(what, name, value, f"numbers ({unit})", NavMeshError).astype(np.float64)
 
 
 def _indices(value, what: str, name: str) -> np.ndarray:

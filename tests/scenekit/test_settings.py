@@ -1,4 +1,5 @@
-"""scenekit.settings: the key check (checked_keys) and the range checks (check_int, check_real, check_choice)."""
+"""scenekit.settings: the key check (checked_keys), the range checks (check_int, check_real, check_choice) and
+the numeric-array check (check_numbers)."""
 
 import math
 from dataclasses import dataclass
@@ -6,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from scenekit.settings import check_choice, check_int, check_real, checked_keys
+from scenekit.settings import check_choice, check_int, check_numbers, check_real, checked_keys
 
 
 class SettingsError(ValueError):
@@ -78,3 +79,38 @@ def test_check_choice_lists_the_valid_choices():
     assert check_choice("Owner", "mode", "a", ("a", "b"), Bad) == "a"
     with pytest.raises(Bad, match=r"Owner\.mode: expected one of \['a', 'b'\], got 'c'"):
         check_choice("Owner", "mode", "c", ("a", "b"), Bad)
+
+
+def test_check_numbers_passes_int_and_float_arrays_and_raises_the_callers_error_for_the_rest():
+    assert check_numbers("f", "xs", [1, 2], "numbers", SettingsError).dtype.kind == "i"
+    assert check_numbers("f", "xs", np.zeros((2, 3), np.float32), "numbers", SettingsError).shape == (2, 3)
+    for bad, why in ((None, "dtype object"), (["a"], "dtype <U1"), ([True], "dtype bool"), ([[1], [1, 2]], "")):
+        with pytest.raises(
+            SettingsError, match=rf"^f: xs must be an \(n, 3\) array, got {type(bad).__name__} \(.*{why}"
+        ):
+            check_numbers("f", "xs", bad, "an (n, 3) array", SettingsError)
+
+
+def test_scenes_and_navmeshes_share_the_numeric_array_check(monkeypatch):
+    import scenekit.navmesh.mesh
+    import scenekit.scene
+    from scenekit.navmesh import NavMeshError, NavMeshSettings, build_navmesh
+    from scenekit.scene import Scene, SceneError
+    from tests.meshes import box, room_boxes, scene_of
+
+    calls = []
+
+    def spy(where, name, value, expected, error):
+        calls.append(error)
+        return check_numbers(where, name, value, expected, error)
+
+    monkeypatch.setattr(scenekit.scene, "check_numbers", spy)
+    monkeypatch.setattr(scenekit.navmesh.mesh, "check_numbers", spy)
+    with pytest.raises(SceneError, match=r"<arrays box>: vertices must be an \(n, 3\) array of numbers"):
+        Scene.from_arrays("not numbers", [[0, 1, 2]], name="box")
+    assert calls == [SceneError]
+    navmesh = build_navmesh(scene_of(*(box(b[:3], b[3:]) for b in room_boxes(3.0, 3.0))), NavMeshSettings())
+    calls.clear()
+    with pytest.raises(NavMeshError, match=r"world_to_cell: points must be numbers \(meters\), got NoneType"):
+        navmesh.world_to_cell(None)
+    assert calls == [NavMeshError]
