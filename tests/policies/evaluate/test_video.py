@@ -128,4 +128,5 @@ def test_no_frame_is_drawn_without_video(room, tmp_path, monkeypatch):
 def test_a_negative_video_count_fails_in_one_line(capsys, tmp_path):
     assert main(["eval", "--baseline", "forward", "--video", "-1", "--data-dir", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
-    assert err.startswith("policies: error: ") and "\n" not in err and "expected an integer >= 0" in err
+    assert err.startswith("policies: error: ") and "\n" not in err, err
+    assert "argument --video: expected an integer in [0, 1e6], got '-1'" in err, err
