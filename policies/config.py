@@ -46,7 +46,7 @@ import yaml
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from scenekit.seeding import derive_seed
-from scenekit.settings import check_int, checked_keys
+from scenekit.settings import check_int, checked_keys, yaml_read_problem
 
 AUX_TASKS = ("inverse_dynamics", "cpca", "stop", "stop_box")
 """Auxiliary tasks ``ModelConfig.aux`` may name (:mod:`policies.models.auxiliary`)."""
@@ -379,7 +379,7 @@ class TrainConfig:
         try:
             data = yaml.safe_load(Path(path).read_text())
         except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-            raise ConfigError(f"{path}: cannot read a training config: {_read_problem(error)}") from None
+            raise ConfigError(f"{path}: cannot read a training config: {yaml_read_problem(error)}") from None
         try:
             return cls.from_dict({} if data is None else data)
         except ConfigError as error:
@@ -629,22 +629,12 @@ def read_yaml(path: str | Path) -> dict:
     try:
         data = yaml.safe_load(Path(path).read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
-        raise ConfigError(f"{path}: cannot read the config: {_read_problem(error)}") from None
+        raise ConfigError(f"{path}: cannot read the config: {yaml_read_problem(error)}") from None
     if data is None:
         return {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a mapping of run config keys, got {type(data).__name__}")
     return data
-
-
-def _read_problem(error: Exception) -> str:
-    """One line on why a YAML file could not be read (PyYAML's own message spans several)."""
-    if isinstance(error, UnicodeDecodeError):
-        return f"not a text file (byte {error.start} is no UTF-8)"
-    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
-    if problem and mark is not None:
-        return f"bad YAML: {problem} at line {mark.line + 1}, column {mark.column + 1}"
-    return " ".join(str(error).split())
 
 
 def merge(base: Mapping, overrides: Mapping) -> dict:

@@ -10,6 +10,7 @@ file fails the same way everywhere, naming where, the bad keys and the valid one
 
 Field values are checked with :func:`check_int`, :func:`check_real` and :func:`check_choice`, so a
 bad value fails the same way everywhere: ``RobotSpec.radius: expected a number in (0, 5], got -1``.
+A settings file that cannot be read is named in one line by :func:`yaml_read_problem`.
 
 (scenekit is the bottom of the package graph, so crowd and policies use it from here.)
 """
@@ -22,7 +23,7 @@ from dataclasses import fields
 
 import numpy as np
 
-__all__ = ["check_choice", "check_int", "check_numbers", "check_real", "checked_keys"]
+__all__ = ["check_choice", "check_int", "check_numbers", "check_real", "checked_keys", "yaml_read_problem"]
 
 
 def checked_keys(
@@ -108,3 +109,22 @@ def check_numbers(where: str, name: str, value: object, expected: str, error: ty
     except (TypeError, ValueError) as exc:
         raise error(f"{where}: {name} must be {expected}, got {type(value).__name__} ({exc})") from None
     return array
+
+
+def yaml_read_problem(error: Exception) -> str:
+    """One line on why a YAML file could not be read (PyYAML's own message spans several lines).
+
+    ``error`` is what reading and ``yaml.safe_load`` raised: OSError, UnicodeDecodeError or a YAMLError.
+    The policies run configs and the dataset cards both say it so: ``not a text file (byte 0 is no
+    UTF-8)``, ``bad YAML: expected ',' or ']', but got ':' at line 2, column 6``.
+    """
+    import yaml
+
+    if isinstance(error, UnicodeDecodeError):
+        return f"not a text file (byte {error.start} is no UTF-8)"
+    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
+    if problem and mark is not None:
+        return f"bad YAML: {problem} at line {mark.line + 1}, column {mark.column + 1}"
+    if isinstance(error, yaml.YAMLError):
+        return f"bad YAML: {' '.join(str(error).split())}"
+    return " ".join(str(error).split())

@@ -41,6 +41,7 @@ from scenekit.procgen.generator import (
 )
 from scenekit.scene import Scene
 from scenekit.seeding import dataset_split_rng, procgen_scene_seed
+from scenekit.settings import yaml_read_problem
 
 SPLIT_NAMES = ("train", "val", "val1", "val2", "test")
 #: Split pairs that must not share a scene: a scene trained on cannot validate, nor choose the checkpoint
@@ -222,20 +223,8 @@ def load_card(path: str | Path) -> DatasetCard:
     try:
         data = yaml.safe_load(path.read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        raise DatasetCardError(f"{path}: cannot read the card: {_read_problem(exc)}") from None
+        raise DatasetCardError(f"{path}: cannot read the card: {yaml_read_problem(exc)}") from None
     return card_from_dict(data, path)
-
-
-def _read_problem(error: Exception) -> str:
-    """One line on why a card file could not be read (PyYAML's own message spans several lines)."""
-    if isinstance(error, UnicodeDecodeError):
-        return f"not a text file (byte {error.start} is no UTF-8)"
-    mark, problem = getattr(error, "problem_mark", None), getattr(error, "problem", None)
-    if problem and mark is not None:
-        return f"bad YAML: {problem} at line {mark.line + 1}, column {mark.column + 1}"
-    if isinstance(error, yaml.YAMLError):
-        return f"bad YAML: {' '.join(str(error).split())}"
-    return " ".join(str(error).split())
 
 
 def card_from_dict(data: object, path: Path | None = None) -> DatasetCard:

@@ -1,13 +1,14 @@
 """scenekit.settings: the key check (checked_keys), the range checks (check_int, check_real, check_choice) and
-the numeric-array check (check_numbers)."""
+the numeric-array check (check_numbers) and the one-line reason a YAML file cannot be read (yaml_read_problem)."""
 
 import math
 from dataclasses import dataclass
 
 import numpy as np
 import pytest
+import yaml
 
-from scenekit.settings import check_choice, check_int, check_numbers, check_real, checked_keys
+from scenekit.settings import check_choice, check_int, check_numbers, check_real, checked_keys, yaml_read_problem
 
 
 class SettingsError(ValueError):
@@ -114,3 +115,25 @@ def test_scenes_and_navmeshes_share_the_numeric_array_check(monkeypatch):
     with pytest.raises(NavMeshError, match=r"world_to_cell: points must be numbers \(meters\), got NoneType"):
         navmesh.world_to_cell(None)
     assert calls == [NavMeshError]
+
+
+@pytest.mark.parametrize(
+    "data, problem",
+    [
+        (b"\x89PNG\r\n\x1a\n\xb3\xff", "not a text file (byte 0 is no UTF-8)"),
+        (b"a: 1\nb: [1, 2\n", "bad YAML: expected ',' or ']', but got '<stream end>' at line 3, column 1"),
+        (b"name: tiny\x00\n", "bad YAML: unacceptable character #x0000: special characters are not allowed"),
+    ],
+)
+def test_yaml_read_problem_says_in_one_line_why_a_file_is_no_yaml(tmp_path, data, problem):
+    (tmp_path / "f.yaml").write_bytes(data)
+    with pytest.raises((UnicodeDecodeError, yaml.YAMLError)) as raised:
+        yaml.safe_load((tmp_path / "f.yaml").read_text())
+    line = yaml_read_problem(raised.value)
+    assert line.startswith(problem) and "\n" not in line, line
+
+
+def test_yaml_read_problem_of_a_missing_file_is_the_os_error_in_one_line(tmp_path):
+    with pytest.raises(OSError) as raised:
+        (tmp_path / "none.yaml").read_text()
+    assert yaml_read_problem(raised.value) == f"[Errno 2] No such file or directory: '{tmp_path / 'none.yaml'}'"
