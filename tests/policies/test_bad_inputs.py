@@ -19,10 +19,9 @@ import numpy as np
 import pytest
 import torch
 
-import policies.envs.scenes
-import policies.evaluate.run
 import policies.train.runner
 from policies.cli import _one_line_warning, main
+from tests.policies.heavy_work import forbid_heavy_work
 from tests.policies.tiny_runs import train_tiny_run
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
@@ -428,19 +427,6 @@ CASES += [
 @pytest.fixture(scope="module")
 def tiny_run(tmp_path_factory) -> Path:
     return train_tiny_run(tmp_path_factory.mktemp("bad-inputs"))
-
-
-def forbid_heavy_work(monkeypatch) -> None:
-    def heavy(*args, **kwargs):
-        raise AssertionError("heavy work started before the arguments were checked")
-
-    for module, name in (
-        (policies.train.runner, "run_training"),
-        (policies.envs.scenes, "prepare_scenes"),
-        (policies.evaluate.run, "run_evaluation"),
-        (policies.evaluate.run, "run_selection"),
-    ):
-        monkeypatch.setattr(module, name, heavy)
 
 
 def snapshot(folder: Path) -> dict:

@@ -13,11 +13,9 @@ import pytest
 import torch
 import yaml
 
-import policies.envs.scenes
-import policies.evaluate.run
-import policies.train.runner
 from policies.cli import main
 from policies.train import latest_checkpoint
+from tests.policies.heavy_work import forbid_heavy_work
 
 TINY = {
     "train": {
@@ -26,19 +24,6 @@ TINY = {
     }
 }
 STEPS_PER_UPDATE = 2 * 8  # --envs 2, num_steps_per_env 8
-
-
-def forbid_heavy_work(monkeypatch):
-    def heavy(*args, **kwargs):
-        raise AssertionError("heavy work started before the arguments were checked")
-
-    for module, name in (
-        (policies.train.runner, "run_training"),
-        (policies.envs.scenes, "prepare_scenes"),
-        (policies.evaluate.run, "run_evaluation"),
-        (policies.evaluate.run, "run_selection"),
-    ):
-        monkeypatch.setattr(module, name, heavy)
 
 
 def fails_with(capsys, argv, message):
