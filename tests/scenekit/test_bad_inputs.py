@@ -76,6 +76,13 @@ def _inputs(d: Path) -> dict[str, str]:
     }
 
 
+def _episode_case(name: str, episodes: str, episode: int, problem: str, names: str | None = None) -> tuple:
+    """A CASES row drawing episode ``episode`` of the input ``{episodes}`` on the room's map; the line
+    names ``names`` (default: the episodes file)."""
+    argv = f"topdown {{room}} --out {{png}} --episodes {{{episodes}}} --episode {episode}"
+    return (f"topdown-{name}", argv, names or f"{{{episodes}}}", problem, 1)
+
+
 #: (case id, argv with {input} placeholders, what the line must name, the problem it must state (regex),
 #: problem lines expected)
 CASES = [
@@ -102,40 +109,22 @@ CASES = [
     # topdown: file-level problems only
     ("topdown-missing-target", "topdown {missing}.glb --out {png}", "{missing}.glb", "no such file", 1),
     ("topdown-corrupt-navmesh", "topdown {navmesh} --out {png}", "bad.navmesh", "corrupt navmesh", 1),
-    (
-        "topdown-truncated-episodes",
-        "topdown {room} --out {png} --episodes {truncated_json_gz} --episode 1",
-        "{truncated_json_gz}",
-        "truncated or damaged gzip",
-        1,
-    ),
-    (
-        "topdown-empty-episodes",
-        "topdown {room} --out {png} --episodes {empty_json_gz} --episode 1",
-        "{empty_json_gz}",
-        "the file is empty",
-        1,
-    ),
-    (
-        "topdown-no-episodes",
-        "topdown {room} --out {png} --episodes {noepisodes_json} --episode 1",
-        "{noepisodes_json}",
-        "holds no episodes",
-        1,
-    ),
-    (
-        "topdown-episode-of-another-scene",
-        "topdown {room} --out {png} --episodes {otherscene_json_gz} --episode 4",
-        "{otherscene_json_gz}: episode 4 (scene flat.glb)",
+    _episode_case("truncated-episodes", "truncated_json_gz", 1, "truncated or damaged gzip"),
+    _episode_case("empty-episodes", "empty_json_gz", 1, "the file is empty"),
+    _episode_case("no-episodes", "noepisodes_json", 1, "holds no episodes"),
+    _episode_case(
+        "episode-of-another-scene",
+        "otherscene_json_gz",
+        4,
         "belongs to scene 'flat', not 'room' \\(scene id mismatch",
-        1,
+        "{otherscene_json_gz}: episode 4 (scene flat.glb)",
     ),
-    (
-        "topdown-episode-with-a-wrong-geodesic",
-        "topdown {room} --out {png} --episodes {wronggeodesic_json_gz} --episode 5",
-        "{wronggeodesic_json_gz}: episode 5 (scene room.ply)",
+    _episode_case(
+        "episode-with-a-wrong-geodesic",
+        "wronggeodesic_json_gz",
+        5,
         "stored geodesic_distance 9 m contradicts the navmesh's 3.00 m",
-        1,
+        "{wronggeodesic_json_gz}: episode 5 (scene room.ply)",
     ),
     # episodes
     ("episodes-missing-folder", "episodes {missing} --per-scene 2 --out {eps}", "{missing}", "no such file", 1),
