@@ -32,6 +32,7 @@ try:
 except ImportError as error:  # pragma: no cover - depends on the installed extras
     raise ImportError("dynnav's Gymnasium environments need gymnasium: pip install 'dynnav[gym]'") from error
 
+from policies.config import INT_RANGES
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from scenekit.settings import check_int
@@ -66,7 +67,8 @@ class GymNavEnv(gymnasium.Env):
     depth_size : int
         Depth frame side, pixels, 16..1024; default 64 (the cpu preset's).
     pedestrians : int or None
-        Pedestrians per episode, 0..100, instead of the task's default (not together with ``dyn:N``).
+        Pedestrians per episode, 0..100 (``policies.config.INT_RANGES["pedestrians"]``), instead of the
+        task's default (not together with ``dyn:N``).
     num_scenes : int or None
         Only the first K scenes of the split (sorted ids).
     episodes : str or None
@@ -130,7 +132,7 @@ class GymNavEnv(gymnasium.Env):
             raise ConfigError(f"render_mode {render_mode!r}: valid are None and 'rgb_array'")
         check_int("GymNavEnv", "depth_size", depth_size, 16, 1024, ConfigError)
         if pedestrians is not None:
-            check_int("GymNavEnv", "pedestrians", pedestrians, 0, 100, ConfigError)
+            check_int("GymNavEnv", "pedestrians", pedestrians, *INT_RANGES["pedestrians"], ConfigError)
         try:
             stack = parse_stack(augment)
         except AugmentSpecError as error:

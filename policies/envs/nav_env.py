@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from crowd.pedestrians import Crowd
+from policies.config import INT_RANGES
 from policies.envs.config import DEPTH_SOURCES, Box, NavEnvConfig, NavEnvError
 from policies.envs.episode_source import EpisodeSource
 from policies.envs.tasks import StepFacts, make_task
@@ -183,9 +184,11 @@ class NavEnv:
         return self._pedestrians
 
     def set_pedestrian_count(self, count: int) -> None:
-        """Pedestrians from the next reset on (0..100; a curriculum's knob)."""
-        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 0 <= count <= 100:
-            raise NavEnvError(f"set_pedestrian_count: expected an int in [0, 100], got {count!r}")
+        """Pedestrians from the next reset on (0..100, ``policies.config.INT_RANGES["pedestrians"]``; a
+        curriculum's knob)."""
+        low, high = INT_RANGES["pedestrians"]
+        if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not low <= count <= high:
+            raise NavEnvError(f"set_pedestrian_count: expected an int in [{low}, {high}], got {count!r}")
         self._pedestrians = int(count)
 
     @property
