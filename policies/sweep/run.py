@@ -16,7 +16,6 @@ values (``{"num_train_scenes": {2}, "augment": {"none"}}``): a pilot of a bigger
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ import yaml
 from policies.sweep.executors import Executor, TrialJob
 from policies.sweep.results import assemble
 from policies.sweep.spec import AXES, SpecError, SweepSpec, Trial, plain_data
-from policies.sweep.trials import StatusFile, TrialOutcome, TrialRunner, read_status
+from policies.sweep.trials import StatusFile, TrialOutcome, TrialRunner, read_status, trial_lock
 
 __all__ = ["SweepError", "SweepSummary", "check_trials", "parse_only", "run_sweep", "select_trials"]
 
@@ -96,16 +95,10 @@ def check_trials(spec: SweepSpec, trials: list[Trial]) -> dict:
 
 @contextlib.contextmanager
 def _sweep_lock(out: Path):
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".sweep.lock", "w") as handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+    with trial_lock(out, ".sweep.lock") as locked:
+        if not locked:
             raise SweepError(f"{out}: another sweep is running in this folder") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(handle, fcntl.LOCK_UN)
+        yield
 
 
 def check_folder_spec(spec: SweepSpec, out: Path) -> None:

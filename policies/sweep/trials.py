@@ -169,10 +169,14 @@ class TrialOutcome:
 
 
 @contextlib.contextmanager
-def trial_lock(folder: Path):
-    """Hold the exclusive lock of ``folder/.lock``; yields False (without waiting) when another process holds it."""
+def trial_lock(folder: Path, name: str = ".lock"):
+    """Hold the exclusive lock of ``folder/name``; yields False (without waiting) when another process holds it.
+
+    A trial's lock is ``.lock`` in its folder; :mod:`policies.sweep.run` takes the sweep folder's
+    ``.sweep.lock`` with it too.
+    """
     folder.mkdir(parents=True, exist_ok=True)
-    with open(folder / ".lock", "w") as handle:
+    with open(folder / name, "w") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:

@@ -152,6 +152,17 @@ def test_a_trial_held_by_another_process_is_reported_busy(tmp_path):
     assert read_calls(tmp_path / "calls.jsonl") == []
 
 
+def test_a_folder_another_sweep_holds_is_refused_before_any_trial_runs(tmp_path):
+    runner = FakeRunner(str(tmp_path / "calls.jsonl"))
+    with trial_lock(tmp_path / "out", ".sweep.lock") as locked:
+        assert locked
+        with pytest.raises(SweepError, match="out: another sweep is running in this folder"):
+            sweep(tmp_path, runner)
+    assert read_calls(tmp_path / "calls.jsonl") == []
+    summary, _ = sweep(tmp_path, runner)  # released: the folder is free again
+    assert sorted(summary.done) == IDS
+
+
 def test_parallel_local_trials_all_finish(tmp_path):
     summary, _ = sweep(tmp_path, FakeRunner(str(tmp_path / "calls.jsonl"), fail=(IDS[3],)), max_parallel=3)
     assert sorted(summary.done) == IDS[:3] and list(summary.failed) == [IDS[3]]
