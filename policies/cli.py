@@ -46,6 +46,14 @@ def _bound(value: int) -> str:
     return digits
 
 
+def _number(text: str) -> float:
+    """``float(text)``, or NaN when ``text`` is no number (so every range check refuses it)."""
+    try:
+        return float(text)
+    except ValueError:
+        return math.nan
+
+
 def _integer(name: str):
     """argparse type: an integer in :data:`policies.config.INT_RANGES` ``[name]``."""
     low, high = INT_RANGES[name]
@@ -67,10 +75,7 @@ def _steps(name: str):
     low, high = INT_RANGES[name]
 
     def parse(text: str) -> int:
-        try:
-            value = float(text)
-        except ValueError:
-            value = math.nan
+        value = _number(text)
         if not low <= value <= high or value != int(value):
             raise argparse.ArgumentTypeError(
                 f"expected a whole number of steps in [{_bound(low)}, {_bound(high)}] (e.g. 5e6), got {text!r}"
@@ -82,10 +87,7 @@ def _steps(name: str):
 
 def _stop_probability(text: str) -> float:
     """argparse type: ``ModelConfig.stop_prob``, a number in [0, 1)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
+    value = _number(text)
     if not 0 <= value < 1:
         raise argparse.ArgumentTypeError(f"expected a number in [0, 1), got {text!r}")
     return value
@@ -93,10 +95,7 @@ def _stop_probability(text: str) -> float:
 
 def _minutes(text: str) -> float:
     """argparse type: a time budget in (0, :data:`policies.config.MAX_MINUTES`] minutes."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
+    value = _number(text)
     if not 0 < value <= MAX_MINUTES:
         raise argparse.ArgumentTypeError(f"expected a number of minutes in (0, {_bound(MAX_MINUTES)}], got {text!r}")
     return value
