@@ -23,7 +23,8 @@ And one for the paper's stop (velocities inside the +-10% box; no stop head):
 
 - ``"stop_box"`` (:class:`StopBoxSupervision`): where the goal sensor reads less than
   ``stop_radius``, the Gaussian's mean is regressed to zero velocities (the centre of the stop box),
-  so the deterministic policy (the mean, as the paper evaluates) stops at the goal. Under the
+  so the deterministic policy (the mean, as the paper evaluates) stops at the goal, and beyond
+  ``stop_radius`` it is pushed out of the box by a margin (else the agent stops short). Under the
   training std of ~1 the box's per-step probability is nearly flat in the mean (a 0.5% lottery,
   ``results/learning/diagnosis.md``), so PPO alone gives the mean almost no pull into it.
 
@@ -143,20 +144,32 @@ class StopSupervision(nn.Module):
 
 
 class StopBoxSupervision(nn.Module):
-    """Mean squared action mean on the steps whose goal distance is under ``radius`` (no parameters)."""
+    """Where the goal sensor reads < ``radius``: the mean into the stop box; beyond it: out of it.
 
-    def __init__(self, radius: float = STOP_RADIUS) -> None:
+    Two parts, averaged like :class:`StopSupervision`'s classes (either alone if the batch has one
+    kind): over the valid steps within ``radius``, ``sum(mean ** 2)`` (zero velocities, the box's
+    centre); over the valid steps beyond it, ``relu(margin - max_i |mean_i|) ** 2``, zero once either
+    velocity is ``margin`` (default 0.2, twice the box's 0.1) or more from zero. The second part is
+    what keeps the boundary sharp: without it the network's smooth response to the goal distance
+    pulls the mean into the box already at 0.3-1 m, and the agent stops short
+    (``results/learning/stop_head.md``, run G). No parameters.
+    """
+
+    def __init__(self, radius: float = STOP_RADIUS, margin: float = 0.2) -> None:
         super().__init__()
-        self.radius = float(radius)
+        self.radius, self.margin = float(radius), float(margin)
 
     def forward(self, action_means: torch.Tensor, state: torch.Tensor, masks: torch.Tensor) -> torch.Tensor:
         """``action_means`` [T, N, A] (the Gaussian's means, normalized velocities), ``state`` [T, N, D]
-        (goal distance first), ``masks`` [T, N] bool: the mean over the valid near-goal steps of
-        ``sum(mean ** 2)`` (0 with no such step)."""
+        (goal distance first), ``masks`` [T, N] bool: the loss above (0 with no valid step)."""
         near = masks & (state[..., 0] < self.radius)
-        if not bool(near.any()):
-            return action_means.sum() * 0.0
-        return action_means[near].square().sum(-1).mean()
+        far = masks & ~near
+        parts = []
+        if bool(near.any()):
+            parts.append(action_means[near].square().sum(-1).mean())
+        if bool(far.any()):
+            parts.append(F.relu(self.margin - action_means[far].abs().amax(-1)).square().mean())
+        return torch.stack(parts).mean() if parts else action_means.sum() * 0.0
 
 
 class AuxiliaryLosses(nn.Module):

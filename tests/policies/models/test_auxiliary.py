@@ -121,30 +121,31 @@ def test_off_by_default_and_trained_through_the_update_when_on():
     assert model._aux_loss is None
 
 
-def test_stop_box_pulls_the_mean_to_zero_velocities_only_within_the_radius():
-    distances = torch.tensor([0.1, 0.19, 0.25, 3.0, 0.05])
-    state = torch.zeros(5, 1, 4 + A)
+def test_stop_box_pulls_the_mean_into_the_box_within_the_radius_and_out_of_it_beyond():
+    distances = torch.tensor([0.1, 0.19, 0.25, 3.0, 0.6, 0.05])
+    state = torch.zeros(6, 1, 4 + A)
     state[:, 0, 0] = distances
-    masks = torch.tensor([True, True, True, True, False]).reshape(5, 1)  # the last step is padding
-    means = torch.tensor([[0.3, -0.4], [1.0, 0.0], [0.5, 0.5], [2.0, 1.0], [9.0, 9.0]]).reshape(5, 1, A)
-    means.requires_grad_(True)
+    masks = torch.tensor([True, True, True, True, True, False]).reshape(6, 1)  # the last step is padding
+    means = torch.tensor([[0.3, -0.4], [1.0, 0.0], [0.5, 0.5], [2.0, 1.0], [0.05, -0.1], [9.0, 9.0]])
+    means = means.reshape(6, 1, A).requires_grad_(True)
     losses = AuxiliaryLosses(("stop_box",), H, F, A, coef=0.5)
-    total = losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), state, masks, action_means=means)
-    assert losses.last["stop_box"] == pytest.approx((0.09 + 0.16 + 1.0) / 2, rel=1e-6)  # the 2 valid near steps
+    total = losses(torch.zeros(6, 1, H), torch.zeros(6, 1, F), state, masks, action_means=means)
+    near = (0.09 + 0.16 + 1.0) / 2  # the 2 valid steps within 0.2 m: sum of squares
+    far = (0.2 - 0.1) ** 2 / 3  # of the 3 valid steps beyond, only (0.05, -0.1) is within the 0.2 margin
+    assert losses.last["stop_box"] == pytest.approx((near + far) / 2, rel=1e-6)
     assert total.item() == pytest.approx(0.5 * losses.last["stop_box"], rel=1e-6)
     total.backward()
-    grad = means.grad.reshape(5, A)
-    torch.testing.assert_close(grad[:2], 0.5 * 2 * means.detach().reshape(5, A)[:2] / 2)  # toward (0, 0)
-    assert grad[2:].abs().sum() == 0  # beyond the radius, and padding
-    far = state.clone()
-    far[:, 0, 0] = 5.0
+    grad = means.grad.reshape(6, A)
+    torch.testing.assert_close(grad[:2], 0.5 * 0.5 * 2 * means.detach().reshape(6, A)[:2] / 2)  # toward (0, 0)
+    assert grad[2:4].abs().sum() == 0 and grad[5].abs().sum() == 0  # out of the margin already; padding
+    assert grad[4, 1] > 0 and grad[4, 0] == 0  # descent grows the larger |velocity| (-0.1 -> more negative)
+    far_only = state.clone()
+    far_only[:, 0, 0] = 5.0
     means.grad = None
-    empty = losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), far, masks, action_means=means)
-    assert empty.item() == 0.0
-    empty.backward()
-    assert means.grad.abs().sum() == 0
+    losses(torch.zeros(6, 1, H), torch.zeros(6, 1, F), far_only, masks, action_means=means).backward()
+    assert means.grad.reshape(6, A)[:4].abs().sum() == 0  # all outside the margin
     with pytest.raises(ValueError, match="action means"):
-        losses(torch.zeros(5, 1, H), torch.zeros(5, 1, F), state, masks)
+        losses(torch.zeros(6, 1, H), torch.zeros(6, 1, F), state, masks)
 
 
 def test_stop_box_works_on_the_paper_head_and_moves_the_deterministic_action_into_the_box():
