@@ -1,9 +1,11 @@
-# The paper's findings at a size 2 CPU cores can run: about 11.5 hours for the whole spec.
+# The paper's findings at a size 2 CPU cores can run: about 13 hours for the whole spec.
 #
 # Why this size. The paper's effects live where the baseline overfits (it fits its few training scenes
 # far better than unseen ones), so the smallest cell trains on 2 scenes of procgen-scan (Gibson-4+-like)
 # and every trial is also evaluated on its own training scenes (`train`) beside val2: the report's
 # "Training scenes against unseen scenes" table measures the regime. 16 scenes is Finding 2's "many".
+# Finding 5 is the paper's sim-to-sim transfer: kinematic training, InteractiveNav on the CAD-like scenes
+# with sim dynamic (the iGibson-like LoCoBot and challenge camera); see the evaluations below.
 # Every arm has 3 seeds; all arms are evaluated on the same fixed episodes (paired statistics).
 #
 # Training recipe: the cpu preset as it stands (the paper's action head and stop box; README "Learning
@@ -11,21 +13,23 @@
 # new folder (a folder refuses a changed fixed part).
 #
 # Cost, from the speeds measured on 2 cores (estimate below; `policies sweep sweeps/cpu.yaml --dry-run`
-# prints it per arm): training 800k steps at ~650 steps/s = 20.5 min; evaluation at ~0.93 episodes/s
-# (2 workers) of 4 candidates x 50 val1 + 100 val2 + 50 train-scene episodes = 350 episodes = 6.3 min,
-# + 100 InteractiveNav episodes on procgen-cad for the 2-scene arms = 8.1 min.
-#   2-scene arms (6: none, dyn:6, crop, cutout, crop+cutout, dyn:6+crop): 3 x 28.6 min = 1.43 h each
+# prints it per arm): training 800k steps at ~650 steps/s = 20.5 min; kinematic evaluation at ~0.93
+# episodes/s (2 workers) of 4 candidates x 50 val1 + 100 val2 + 50 train-scene episodes = 350 episodes
+# = 6.3 min. The 2-scene arms add InteractiveNav on procgen-cad: 100 episodes with sim dynamic at
+# 0.34 x 0.93 = 0.32 episodes/s (the dynamic env's steps/s with the challenge camera; not yet measured
+# as episodes/s) = 5.2 min, and the same 100 kinematic = 1.8 min.
+#   2-scene arms (6: none, dyn:6, crop, cutout, crop+cutout, dyn:6+crop): 3 x 33.8 min = 1.69 h each
 #   16-scene arms (2: none, dyn:6):                                       3 x 26.8 min = 1.34 h each
-#   total 24 trials: 11.3 h (+ the one-time generation of 16 + 7 + 7 scan and 8 cad scenes)
+#   total 24 trials: 12.8 h (+ the one-time generation of 16 + 7 + 7 scan and 8 cad scenes)
 #
-# Pilot (Finding 1's smallest cell: 2 scenes, 0 against 6 pedestrians, 3 seeds each; ~2.9 h):
+# Pilot (Finding 1's smallest cell: 2 scenes, 0 against 6 pedestrians, 3 seeds each; ~3.4 h):
 #   policies sweep sweeps/cpu.yaml --out sweeps/cpu --only num_train_scenes=2 --only augment=none
 #   policies report sweeps/cpu --out results/cpu
 name: cpu
 description: >
   Findings 1-5 on procgen-scan with the cpu preset: 2 against 16 training scenes with and without 6
   training pedestrians (Findings 1, 2), the augmentation study at 2 scenes (Findings 3, 4) and its
-  transfer to CAD-like scenes (Finding 5); 3 seeds, 800k steps per trial.
+  sim-to-sim transfer to the dynamic simulator in CAD-like scenes (Finding 5); 3 seeds, 800k steps per trial.
 fixed:
   scenes: procgen-scan
   preset: cpu
@@ -42,10 +46,18 @@ protocol:
   eval_workers: 2
   evaluations:
     train: {scenes: trial, split: train, episodes: 50}
-    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 100}
+    # Finding 5 / Table III: the paper's sim-to-sim transfer, Habitat-like (kinematic) training to the
+    # iGibson-like LoCoBot (sim dynamic: wheels, challenge camera, challenge objects) in CAD-like scenes
+    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 100, sim: dynamic}
+    # the same episodes in the training's kinematic simulator: the report splits each arm's drop into the
+    # scene-style gap (val2 -> this) and the simulator gap (this -> transfer-interactivenav), which the
+    # paper's iGibson transfer cannot separate (Finding 5 itself reads only the dynamic one); 1.8 min a trial
+    transfer-interactivenav-kinematic: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 100}
 estimate:
   train_steps_per_second: 650
-  evaluation_episodes_per_second: 0.93
+  evaluation_episodes_per_second: 0.93          # kinematic
+  dynamic_evaluation_episodes_per_second: 0.32  # 0.34 x 0.93: the dynamic env's steps/s with the challenge
+                                                # camera over the kinematic one's (0.65 for the physics alone)
 grids:
   - name: finding-1-2    # Table I's corners: few and many training scenes, without and with pedestrians
     task: [pointnav]
@@ -60,11 +72,11 @@ grids:
     pedestrians: [0]
     augment: [none, crop, cutout, crop+cutout]
     seed: [0, 1, 2]
-    evaluations: [train, transfer-interactivenav]
+    evaluations: [train, transfer-interactivenav, transfer-interactivenav-kinematic]
   - name: finding-4-5    # Dyn alone and with Crop at 2 scenes
     task: [pointnav]
     num_train_scenes: [2]
     pedestrians: [6]
     augment: [none, crop]
     seed: [0, 1, 2]
-    evaluations: [train, transfer-interactivenav]
+    evaluations: [train, transfer-interactivenav, transfer-interactivenav-kinematic]

@@ -5,7 +5,8 @@
 #   Fig. 4    the augmentation study at 8 training scenes: Crop, Cutout, Crop+Cutout, each with and
 #             without Dyn (6 pedestrians), for PointNav and SocialNav
 #   Table III the augmentation study's PointNav agents on InteractiveNav in the CAD-like scenes
-#             (procgen-cad, iGibson's role): success, SPL, effort efficiency, INS
+#             (procgen-cad) on the iGibson-like robot (sim dynamic; iGibson's role): success, SPL,
+#             effort efficiency, INS; Finding 5 compares the transfer drop from val2
 # Every trial: 3 seeds, the paper preset (ResNet-18 + 2-layer LSTM 512, 128x128 depth, DD-PPO), 500M
 # steps, the checkpoint selected on val1 (497 episodes) and reported on val2 (497 episodes).
 # 225 trials, one GPU each (8 envs, DD-PPO's per-GPU count). A trial on one GPU takes days; a Ray cluster
@@ -36,8 +37,15 @@ protocol:
   eval_workers: 8
   evaluations:
     socialnav: {task: socialnav, pedestrians: 3}
-    transfer-pointnav: {task: pointnav, scenes: procgen-cad, split: test, episodes: 497}
-    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 497}
+    # Table III / Finding 5, the sim-to-sim transfer: the Habitat-like (kinematic) agents on the iGibson-like
+    # LoCoBot (sim dynamic: wheel motors, the challenge camera and objects) in the CAD-like scenes
+    transfer-pointnav: {task: pointnav, scenes: procgen-cad, split: test, episodes: 497, sim: dynamic}
+    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 497, sim: dynamic}
+    # the same episodes in the training's kinematic simulator: the report splits each drop into the
+    # scene-style gap (val2 -> these) and the simulator gap (these -> the dynamic ones), which iGibson's
+    # transfer cannot separate; Finding 5 itself reads only the dynamic ones (as the paper compares)
+    transfer-pointnav-kinematic: {task: pointnav, scenes: procgen-cad, split: test, episodes: 497}
+    transfer-interactivenav-kinematic: {task: interactivenav, scenes: procgen-cad, split: test, episodes: 497}
     train: {scenes: trial, split: train, episodes: 497}
 grids:
   - name: table-1
@@ -60,7 +68,13 @@ grids:
     pedestrians: [0, 6]
     augment: [none, crop, cutout, crop+cutout]
     seed: [0, 1, 2]
-    evaluations: [socialnav, transfer-pointnav, transfer-interactivenav, train]
+    evaluations:
+      - socialnav
+      - transfer-pointnav
+      - transfer-interactivenav
+      - transfer-pointnav-kinematic
+      - transfer-interactivenav-kinematic
+      - train
   - name: fig-4-socialnav
     task: [socialnav]
     num_train_scenes: [8]

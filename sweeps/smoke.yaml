@@ -1,7 +1,8 @@
 # The smallest real sweep: 2 trials of 256 environment steps on procgen-mini (tiny network, 40x40
 # depth, in-process environments), each selected among 2 checkpoints on val1 and evaluated on val2;
-# the baseline also on its own training scene and on InteractiveNav in the CAD-like scenes. Under 3
-# minutes on 2 cores; the tests and CI run it:
+# the baseline also on its own training scene and on InteractiveNav in the CAD-like scenes with the
+# iGibson-like robot (sim dynamic, the paper's transfer). Under 3 minutes on 2 cores; the tests and CI
+# run it:
 #   policies sweep sweeps/smoke.yaml --out sweeps/smoke && policies report sweeps/smoke
 name: smoke
 description: >
@@ -30,7 +31,7 @@ protocol:
   eval_workers: 0
   evaluations:
     train: {scenes: trial, split: train}
-    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test}
+    transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, sim: dynamic}
 estimate:
   train_steps_per_second: 12   # measured on 2 cores shared with other work: 12-45 (tiny network, 40x40 depth)
   evaluation_episodes_per_second: 0.3   # 0.3-0.5 (process start-up dominates)

@@ -106,7 +106,8 @@ def dry_run_table(spec, trials, configs, out: Path) -> str:
     for trial in trials:
         status = read_status(out / "trials" / trial.id)
         state = "new" if status is None else status.state
-        lines.append(f"  {trial.id:<48} {state:<8} {', '.join(e.name for e in trial.evaluations)}")
+        names = [e.name + ("" if e.sim == "kinematic" else f" (sim {e.sim})") for e in trial.evaluations]
+        lines.append(f"  {trial.id:<48} {state:<8} {', '.join(names)}")
     arms = estimate_arms(spec, trials, configs)
     lines += ["", "estimated cost per arm (from the spec's estimate):"]
     total = 0.0

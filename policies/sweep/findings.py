@@ -14,9 +14,12 @@ SocialNav 3) and no image augmentation.
    (a) mean of (Crop - none) and (Cutout - none); (b) Cutout - Crop+Cutout; on val2.
 4. Combining Dyn and image augmentation can increase success further: Dyn+Crop beats each of
    Dyn and Crop alone (the smaller of the two differences), on val2.
-5. Dyn is more robust to the transfer from scan-like to CAD-like scenes (on the
-   ``transfer-interactivenav`` and ``transfer-pointnav`` evaluations): (a) Dyn - none; (b) Dyn
-   beats each image augmentation the sweep has (Crop, Cutout, Crop+Cutout).
+5. Dyn is more robust to the sim-to-sim transfer (Habitat-like training, iGibson-like evaluation:
+   the ``transfer-interactivenav`` and ``transfer-pointnav`` evaluations run with ``sim: dynamic``
+   on the CAD-like scenes): the transfer drop (val2 success - transfer success) of each image
+   augmentation the sweep has (Crop, Cutout, Crop+Cutout) minus Dyn's, the smallest of them (Dyn
+   loses less than every image augmentation). A transfer evaluation run in the kinematic simulator
+   is not the paper's transfer and is left out (the report still tables it).
 
 A finding's verdict (:func:`combine`): "not run" when no part has data; "does not hold" when a part
 does not hold; "holds" when every part that ran holds; else "inconclusive".
@@ -26,11 +29,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from policies.sweep.results import OutcomeIndex
+from policies.sweep.results import OutcomeIndex, eval_sim
 from policies.sweep.spec import PRIMARY, Arm
 from policies.sweep.stats import Comparison, Contrast, Estimate, StatsError, bootstrap
 
-__all__ = ["DYN_PEDESTRIANS", "FINDINGS", "SMALL_SCENES", "FindingResult", "PartResult", "combine", "evaluate"]
+__all__ = [
+    "DYN_PEDESTRIANS",
+    "FINDINGS",
+    "KINEMATIC",
+    "SMALL_SCENES",
+    "TRANSFER",
+    "FindingResult",
+    "PartResult",
+    "combine",
+    "evaluate",
+    "sims_of",
+]
 
 DYN_PEDESTRIANS = 6
 """Training pedestrians of "Dyn" in the augmentation study (the paper, Sec. V-B)."""
@@ -39,7 +53,15 @@ SMALL_SCENES = 8
 """Finding 2's "small number (8 or less) of training scenes"."""
 
 TRANSFER = ("transfer-interactivenav", "transfer-pointnav")
-"""The evaluations of Finding 5 (CAD-like scenes, after training on scan-like ones)."""
+"""The evaluations of Finding 5 (CAD-like scenes in the dynamic simulator, after kinematic training on
+scan-like ones)."""
+
+KINEMATIC = "-kinematic"
+"""Suffix of a transfer evaluation's kinematic counterpart (``transfer-pointnav-kinematic``: the same CAD-like
+episodes in the training's simulator), which splits the drop into scene-style and simulator parts."""
+
+TRANSFER_SIM = "dynamic"
+"""The simulator of the paper's transfer (iGibson's role)."""
 
 FINDINGS = {
     1: "Dynamic obstacle augmentation improves visual navigation performance, even when the environment is static.",
@@ -47,7 +69,8 @@ FINDINGS = {
     3: "Image augmentation can improve test-time success rate as well, yet combining them can decrease "
     "performance gains.",
     4: "Combining dynamic obstacle and image augmentation techniques can further increase success rates.",
-    5: "Dynamic obstacle augmentation is more robust to sim-to-sim transfer (scan-like to CAD-like scenes).",
+    5: "Dynamic obstacle augmentation is more robust to sim-to-sim transfer (Habitat-like training, "
+    "iGibson-like robot and CAD-like scenes at evaluation).",
 }
 """The paper's headings of Findings 1-5."""
 
@@ -202,35 +225,46 @@ def _finding_4(outcomes):
     yield label, Comparison(label, contrasts), len(cells), ""
 
 
+def sims_of(outcomes: OutcomeIndex, evaluation: str) -> set[str]:
+    """The simulators ``evaluation``'s records ran in."""
+    return {
+        eval_sim(r) for (_, name), by_seed in outcomes.records.items() if name == evaluation for r in by_seed.values()
+    }
+
+
 def _finding_5(outcomes):
-    dyn, none = (DYN_PEDESTRIANS, "none"), (None, "none")
-    evaluations = [e for e in TRANSFER if e in outcomes.evaluations()]
+    present = [e for e in TRANSFER if e in outcomes.evaluations()]
+    evaluations = [e for e in present if sims_of(outcomes, e) == {TRANSFER_SIM}]
     names = " and ".join(evaluations or TRANSFER)
-    label = f"Dyn - none on {names}"
-    per_evaluation = [(e, _cells(outcomes, e, [dyn, none])) for e in evaluations]
-    per_evaluation = [(e, cells) for e, cells in per_evaluation if cells]
-    if per_evaluation:
-        yield label, Comparison(label, (_mean_over(label, per_evaluation, dyn, none),)), _count(per_evaluation), ""
-    else:
-        yield label, None, 0, f"needs dyn:{DYN_PEDESTRIANS} and none trials evaluated on {names}"
-    label = f"Dyn beats each image augmentation (the smallest difference) on {names}"
+    dyn = (DYN_PEDESTRIANS, "none")
+    label = f"transfer drop (val2 - {names}, sim {TRANSFER_SIM}): each image augmentation's minus Dyn's, the smallest"
+    if not evaluations:
+        ran = [f"{e} ran in the {'/'.join(sorted(sims_of(outcomes, e)))} simulator" for e in present]
+        found = f" ({'; '.join(ran)})" if ran else ""
+        yield label, None, 0, f"needs a transfer evaluation with sim: {TRANSFER_SIM}{found}"
+        return
     contrasts, cells_used = [], 0
     for image in ("crop", "cutout", "crop+cutout"):
         other = (None, image)
-        found = [(e, _cells(outcomes, e, [dyn, other])) for e in evaluations]
+        found = [(e, _drop_cells(outcomes, e, [dyn, other])) for e in evaluations]
         found = [(e, cells) for e, cells in found if cells]
         if found:
-            contrasts.append(_mean_over(f"Dyn - {image}", found, dyn, other))
+            drops = [
+                _pooled(label, cells, other, dyn, PRIMARY).minus(_pooled(label, cells, other, dyn, e), label)
+                for e, cells in found
+            ]
+            contrasts.append(Contrast.mean(f"drop({image}) - drop(Dyn)", drops))
             cells_used += _count(found)
     if contrasts:
         yield label, Comparison(label, tuple(contrasts)), cells_used, ""
     else:
-        yield label, None, 0, f"needs dyn:{DYN_PEDESTRIANS} and image-augmented trials evaluated on {names}"
+        yield label, None, 0, f"needs dyn:{DYN_PEDESTRIANS} and image-augmented trials on val2 and {names}"
 
 
-def _mean_over(label, per_evaluation, first, second) -> Contrast:
-    """The mean over evaluations of the pooled difference (first - second) on each."""
-    return Contrast.mean(label, [_pooled(label, cells, first, second, e) for e, cells in per_evaluation])
+def _drop_cells(outcomes: OutcomeIndex, evaluation: str, wanted) -> list[dict]:
+    """:func:`_cells` on ``evaluation`` whose arms have val2 too."""
+    cells = _cells(outcomes, evaluation, wanted)
+    return [c for c in cells if all(outcomes.has(arm, PRIMARY) for arm in c.values())]
 
 
 def _count(per_evaluation) -> int:

@@ -3,8 +3,10 @@
 Sections: the five findings with their computed verdicts (:mod:`policies.sweep.findings`), the
 Table I / II-style tables (training scenes x training pedestrians) of every trained task and
 evaluation, the Fig. 4-style heatmap (markdown and ``figures/heatmap.png``), the transfer tables
-(Table III: InteractiveNav success, SPL, effort efficiency, INS on the CAD-like card), success on the
-training scenes against val2, and the measured cost of every trial against the spec's estimate.
+(Table III: InteractiveNav success, SPL, effort efficiency, INS on the CAD-like card; every column
+names the simulator it ran in) with each arm's transfer drop from val2 (split into the scene-style and
+the simulator gap where the sweep has the kinematic counterpart), success on the training scenes
+against val2, and the measured cost of every trial against the spec's estimate.
 Nothing in the report is written by hand: a rerun on the same data gives the same file.
 """
 
@@ -20,8 +22,8 @@ import yaml
 from policies.errors import ConfigError
 from policies.sweep import tables
 from policies.sweep.cost import measured_trial
-from policies.sweep.findings import DYN_PEDESTRIANS, TRANSFER, FindingResult, evaluate
-from policies.sweep.results import OutcomeIndex, arm_of, load_results
+from policies.sweep.findings import DYN_PEDESTRIANS, KINEMATIC, TRANSFER, FindingResult, evaluate, sims_of
+from policies.sweep.results import OutcomeIndex, arm_of, eval_sim, load_results
 from policies.sweep.spec import PRIMARY, scenes_text
 from policies.sweep.trials import read_status
 
@@ -129,7 +131,7 @@ def _finding_rows(finding: FindingResult) -> list[list[str]]:
 
 def scene_tables_section(outcomes: OutcomeIndex, seeds: int | None) -> list[str]:
     lines = []
-    skip = {*TRANSFER, "train"}
+    skip = {*TRANSFER, *(f"{e}{KINEMATIC}" for e in TRANSFER), "train"}
     for evaluation in [PRIMARY] + [e for e in outcomes.evaluations() if e not in skip and e != PRIMARY]:
         for task in sorted({a.task for a in outcomes.arms(evaluation)}):
             scenes, pedestrians, cells = tables.scenes_by_pedestrians(outcomes, task, evaluation)
@@ -203,22 +205,78 @@ def plot_heatmaps(maps: dict, out_png: Path) -> Path:
 
 def transfer_section(outcomes: OutcomeIndex, seeds: int | None) -> list[str]:
     lines = []
-    for evaluation in TRANSFER:
-        if evaluation not in outcomes.evaluations():
-            continue
-        record = next(r for (a, e), by in outcomes.records.items() if e == evaluation for r in by.values())
+    present = outcomes.evaluations()
+    for evaluation in [n for e in TRANSFER for n in (e, f"{e}{KINEMATIC}") if n in present]:
+        record = _first_record(outcomes, evaluation)
+        sim = _sim_text(outcomes, evaluation)
         metrics, names = TRANSFER_METRICS.get(record["eval"]["task"], (("success", "spl"), ("Success", "SPL")))
-        title = "Table III-style" if record["eval"]["task"] == "interactivenav" else "Transfer"
+        names = [f"{name} ({sim})" for name in names]
+        paper = record["eval"]["task"] == "interactivenav" and sim == "dynamic"
+        title = "Table III-style" if paper else "Transfer"
         lines += [f"## {title}: `{evaluation}` ({_eval_text(record)})", ""]
         for (task, k), rows in tables.arms_by_metrics(outcomes, evaluation, metrics).items():
             lines += [
-                f"Trained on {TASK_NAMES.get(task, task)}, {scenes_text(k)}; metrics x 100, "
+                f"Trained on {TASK_NAMES.get(task, task)}, {scenes_text(k)}; metrics x 100 in the {sim} simulator, "
                 "the best of each column in bold:",
                 "",
                 tables.arms_markdown(rows, metrics, names, seeds),
                 "",
             ]
+        if evaluation in TRANSFER:
+            lines += _drops(outcomes, evaluation, seeds)
     return lines
+
+
+def _drops(outcomes: OutcomeIndex, evaluation: str, seeds: int | None) -> list[str]:
+    """The transfer drop tables of ``evaluation`` (val2 success minus its success, per arm)."""
+    kinematic = f"{evaluation}{KINEMATIC}"
+    kinematic = kinematic if kinematic in outcomes.evaluations() else None
+    groups = tables.transfer_drops(outcomes, evaluation, kinematic)
+    if not groups:
+        return []
+    val2 = _column(outcomes, PRIMARY)
+    tasks = {_first_record(outcomes, e)["eval"]["task"] for e in (PRIMARY, evaluation)}
+    scenes_gap = "scene-style gap" if len(tasks) == 1 else "scene-style + task gap"
+    header = [
+        "",
+        f"val2 success ({val2})",
+        f"`{kinematic}` success ({_column(outcomes, kinematic)})" if kinematic else "",
+        f"`{evaluation}` success ({_column(outcomes, evaluation)})",
+        "drop (points)",
+        scenes_gap,
+        "simulator gap",
+    ]
+    split = (
+        f"; `{kinematic}` (the same task and scenes in the {_sim_text(outcomes, kinematic)} simulator) splits it "
+        f"into the {scenes_gap} (val2 - `{kinematic}`) and the simulator gap (`{kinematic}` - `{evaluation}`)"
+        if kinematic
+        else f"; no `{evaluation}{KINEMATIC}` evaluation, so the scene-style and the simulator gap are not separated"
+    )
+    lines = []
+    for (task, k), rows in groups.items():
+        lines += [
+            f"Transfer drop, trained on {TASK_NAMES.get(task, task)}, {scenes_text(k)}: success x 100, the drop is "
+            f"val2 - `{evaluation}` per seed (positive: success lost in the transfer; Finding 5 compares it){split}:",
+            "",
+            tables.drops_markdown(rows, header, seeds),
+            "",
+        ]
+    return lines
+
+
+def _first_record(outcomes: OutcomeIndex, evaluation: str) -> dict:
+    return next(r for (a, e), by in outcomes.records.items() if e == evaluation for r in by.values())
+
+
+def _sim_text(outcomes: OutcomeIndex, evaluation: str) -> str:
+    """The simulator of ``evaluation``'s records ("kinematic", "dynamic", or both joined when mixed)."""
+    return "/".join(sorted(sims_of(outcomes, evaluation)))
+
+
+def _column(outcomes: OutcomeIndex, evaluation: str) -> str:
+    """``procgen-cad test, dynamic``: where a column's numbers come from."""
+    e = _first_record(outcomes, evaluation)["eval"]
+    return f"{TASK_NAMES.get(e['task'], e['task'])}, {e['scenes']} {e['split']}, {_sim_text(outcomes, evaluation)}"
 
 
 def regime_section(outcomes: OutcomeIndex, seeds: int | None) -> list[str]:
@@ -312,7 +370,9 @@ def cost_section(statuses: dict, records: list[dict], spec: dict) -> list[str]:
             f"Measured over the done trials: training {measured[0]:.0f} environment steps/s, evaluation "
             f"{measured[1]:.2f} episodes/s (selection included); the spec's estimate: "
             f"{estimate.get('train_steps_per_second', '-')} steps/s, "
-            f"{estimate.get('evaluation_episodes_per_second', '-')} episodes/s.",
+            f"{estimate.get('evaluation_episodes_per_second', '-')} episodes/s kinematic, "
+            f"{estimate.get('dynamic_evaluation_episodes_per_second') or 'default'} dynamic "
+            "(the measured evaluation speed pools both simulators).",
             "",
         ]
     return lines
@@ -344,6 +404,6 @@ def _any_record(outcomes: OutcomeIndex, task: str, evaluation: str) -> dict:
 def _eval_text(record: dict) -> str:
     e = record["eval"]
     return (
-        f"{TASK_NAMES.get(e['task'], e['task'])}, {e['scenes']} {e['split']}, {e['pedestrians']} pedestrians, "
-        f"{e['episodes']} episodes"
+        f"{TASK_NAMES.get(e['task'], e['task'])}, {e['scenes']} {e['split']}, {e['pedestrians']} pedestrians "
+        f"({e.get('pedestrian_model') or 'paper'}), {e['episodes']} episodes, sim {eval_sim(record)}"
     )

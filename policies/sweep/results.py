@@ -6,7 +6,8 @@ A record (one line of ``results.jsonl``)::
      "axes": {"task": "pointnav", "num_train_scenes": 2, "pedestrians": 6, "augment": "none", "seed": 0},
      "augment_stack": "dyn:6", "seed": 0,
      "evaluation": "val2",                  # val2 (every trial) or an extra evaluation's name
-     "eval": {"task", "scenes", "split", "pedestrians", "episodes", "episodes_sha256"},
+     "eval": {"task", "scenes", "split", "pedestrians", "episodes", "episodes_sha256",
+              "sim", "pedestrian_model"},  # as the evaluation ran (metrics.json); records without: kinematic, paper
      "selected": {"checkpoint": "model_0400", "iteration", "env_steps", "split": "val1", "success",
                   "spl", "candidates": [...]},
      "metrics": {"success": 0.41, "spl": ...},  "metrics_std": {...}, "terminations": {...},
@@ -36,6 +37,7 @@ __all__ = [
     "OutcomeIndex",
     "assemble",
     "build_records",
+    "eval_sim",
     "load_results",
     "read_trial_records",
     "write_trial_records",
@@ -122,6 +124,8 @@ def build_records(trial: Trial, folder: str | Path, sweep: str, stages: Mapping)
                     "pedestrians": metrics["pedestrians"],
                     "episodes": metrics["episodes"],
                     "episodes_sha256": metrics["episodes_sha256"],
+                    "sim": metrics.get("sim", evaluation.sim),
+                    "pedestrian_model": metrics.get("pedestrian_model", evaluation.pedestrian_model),
                 },
                 "selected": {
                     "checkpoint": name,
@@ -149,6 +153,12 @@ def _episode(record: Mapping) -> dict:
     out = {k: record[k] for k in EPISODE_KEYS if k in record}
     out.update({k: v for k, v in record.items() if k not in out and k != "seed" and isinstance(v, (int, float))})
     return out
+
+
+def eval_sim(record: Mapping) -> str:
+    """The simulator a record's evaluation ran in; records written before sweeps named it: kinematic
+    (the only one ``policies eval`` then ran for a kinematic run)."""
+    return record["eval"].get("sim") or "kinematic"
 
 
 def arm_of(record: Mapping) -> Arm:

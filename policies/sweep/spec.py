@@ -20,9 +20,11 @@
       eval_workers: 2
       evaluations:                  # extra evaluations of the selected checkpoint, by name
         socialnav: {task: socialnav, pedestrians: 3}          # split val2, the trial's scenes card
-        transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test}
+        transfer-interactivenav: {task: interactivenav, scenes: procgen-cad, split: test, sim: dynamic}
+        transfer-interactivenav-kinematic: {task: interactivenav, scenes: procgen-cad, split: test}
         train: {scenes: trial, split: train}                  # the trial's own training scenes
-    estimate: {train_steps_per_second: 650, evaluation_episodes_per_second: 0.9}
+    estimate: {train_steps_per_second: 650, evaluation_episodes_per_second: 0.9,
+               dynamic_evaluation_episodes_per_second: 0.3}   # optional; default 0.34 x the kinematic speed
     grids:                          # trials: the product of each grid's axes (a trial in two grids runs once)
       - name: table1
         task: [pointnav]
@@ -32,9 +34,17 @@
         seed: [0, 1, 2]
         evaluations: [train]        # names of protocol.evaluations this grid's trials get (default: all)
 
+An evaluation's ``sim`` (``kinematic`` | ``dynamic``) and ``pedestrian_model`` (``paper`` | ``orca``)
+are ``policies eval``'s ``--sim`` and ``--pedestrian-model``; left out, the training's (``fixed.config``'s
+``sim`` / ``pedestrian_model``, else kinematic and paper), as is ``val2``'s. Every eval command names
+both, and the results record them.
+
 Relative paths (``data_dir``, a mesh folder) are relative to the folder the sweep runs from. The
 findings of :mod:`policies.sweep.findings` read the evaluations named ``val2``, ``socialnav``,
-``transfer-pointnav``, ``transfer-interactivenav`` and ``train``.
+``transfer-pointnav``, ``transfer-interactivenav`` (sim dynamic: the paper's sim-to-sim transfer) and
+``train``; the report also reads ``transfer-pointnav-kinematic`` and ``transfer-interactivenav-kinematic``
+(the same CAD-like episodes in the training's simulator), which split a transfer's drop into its
+scene-style part and its simulator part.
 """
 
 from __future__ import annotations
@@ -120,6 +130,18 @@ class FixedSettings:
         check_choice("fixed", "preset", self.preset, PRESETS, SpecError)
         if not isinstance(self.config, Mapping):
             raise SpecError(f"fixed.config: expected a mapping of run-config keys, got {self.config!r}")
+        check_choice("fixed.config", "sim", self.sim, _sims(), SpecError)
+        check_choice("fixed.config", "pedestrian_model", self.pedestrian_model, _pedestrian_models(), SpecError)
+
+    @property
+    def sim(self) -> str:
+        """The training's motion model (``config``'s ``sim``, default kinematic)."""
+        return self.config.get("sim", "kinematic")
+
+    @property
+    def pedestrian_model(self) -> str:
+        """The training's pedestrians (``config``'s ``pedestrian_model``, default paper)."""
+        return self.config.get("pedestrian_model", "paper")
 
 
 @dataclass(frozen=True)
@@ -135,6 +157,9 @@ class EvaluationSpec:
     split : split of ``scenes``, default "val2".
     pedestrians : pedestrians per episode, >= 0; None: the task's own (socialnav 3).
     episodes : >= 1; None: ``protocol.val2_episodes``.
+    sim : ``policies eval --sim``: "kinematic" (the Habitat-like sliding agent; default) or "dynamic"
+        (the iGibson-like LoCoBot with the challenge camera). A spec file's default is the training's.
+    pedestrian_model : ``--pedestrian-model``: "paper" (default) or "orca"; in a spec file, the training's.
     """
 
     name: str
@@ -143,6 +168,8 @@ class EvaluationSpec:
     split: str = PRIMARY
     pedestrians: int | None = None
     episodes: int | None = None
+    sim: str = "kinematic"
+    pedestrian_model: str = "paper"
 
     def __post_init__(self) -> None:
         from policies.envs.tasks import TASKS
@@ -156,6 +183,22 @@ class EvaluationSpec:
             check_int(f"evaluations.{self.name}", "pedestrians", self.pedestrians, 0, math.inf, SpecError)
         if self.episodes is not None:
             check_int(f"evaluations.{self.name}", "episodes", self.episodes, 1, math.inf, SpecError)
+        check_choice(f"evaluations.{self.name}", "sim", self.sim, _sims(), SpecError)
+        check_choice(
+            f"evaluations.{self.name}", "pedestrian_model", self.pedestrian_model, _pedestrian_models(), SpecError
+        )
+
+
+def _sims() -> tuple[str, ...]:
+    from policies.envs.dynamic_robot import SIMS
+
+    return SIMS
+
+
+def _pedestrian_models() -> tuple[str, ...]:
+    from crowd.orca import PEDESTRIAN_MODELS
+
+    return PEDESTRIAN_MODELS
 
 
 @dataclass(frozen=True)
@@ -217,11 +260,15 @@ class Estimate:
     Attributes
     ----------
     train_steps_per_second : training environment steps per wall second, > 0.
-    evaluation_episodes_per_second : evaluation episodes per wall second (all eval workers), > 0.
+    evaluation_episodes_per_second : evaluation episodes per wall second (all eval workers), > 0, in the
+        kinematic simulator.
+    dynamic_evaluation_episodes_per_second : the same with ``sim: dynamic``, > 0; None:
+        :data:`policies.sweep.cost.DYNAMIC_SPEED` x ``evaluation_episodes_per_second``.
     """
 
     train_steps_per_second: float | None = None
     evaluation_episodes_per_second: float | None = None
+    dynamic_evaluation_episodes_per_second: float | None = None
 
     def __post_init__(self) -> None:
         for item in fields(self):
@@ -321,8 +368,9 @@ class SweepSpec:
         for grid in self.grids:
             names = [e.name for e in self.protocol.evaluations] if grid.evaluations is None else grid.evaluations
             extra = tuple(self.protocol.evaluation(name) for name in names)
+            primary = EvaluationSpec(PRIMARY, sim=self.fixed.sim, pedestrian_model=self.fixed.pedestrian_model)
             for values in itertools.product(*(getattr(grid, axis) for axis in AXES)):
-                trial = Trial(*values, grids=(grid.name,), evaluations=(EvaluationSpec(PRIMARY), *extra))
+                trial = Trial(*values, grids=(grid.name,), evaluations=(primary, *extra))
                 if trial.id in merged:
                     old = merged[trial.id]
                     known = {e.name for e in old.evaluations}
@@ -394,7 +442,7 @@ def spec_from_dict(data: object, path: str | None = None) -> SweepSpec:
     evaluations = protocol.pop("evaluations", None) or {}
     if not isinstance(evaluations, Mapping):
         raise SpecError("protocol.evaluations: expected a mapping of name -> {task, scenes, split, ...}")
-    protocol["evaluations"] = tuple(_evaluation(name, spec) for name, spec in evaluations.items())
+    protocol["evaluations"] = tuple(_evaluation(name, spec, fixed) for name, spec in evaluations.items())
     protocol = Protocol(**protocol)
     grids = values["grids"]
     if not isinstance(grids, list) or not grids:
@@ -413,10 +461,12 @@ def spec_from_dict(data: object, path: str | None = None) -> SweepSpec:
     return spec
 
 
-def _evaluation(name: object, data: object) -> EvaluationSpec:
-    values = checked_keys(data or {}, EvaluationSpec, SpecError, f"evaluations.{name}")
+def _evaluation(name: object, data: object, fixed: FixedSettings) -> EvaluationSpec:
+    values = dict(checked_keys(data or {}, EvaluationSpec, SpecError, f"evaluations.{name}"))
     if "name" in values:
         raise SpecError(f"evaluations.{name}: the key names the evaluation; drop its 'name'")
+    values.setdefault("sim", fixed.sim)
+    values.setdefault("pedestrian_model", fixed.pedestrian_model)
     return EvaluationSpec(name=name, **values)
 
 

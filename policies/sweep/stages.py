@@ -10,7 +10,8 @@ In order (each skipped when ``status.json`` records it done):
 3. ``select`` - ``policies select TRIAL/candidates --on val1`` (best success, then SPL, then the
    later; candidates already evaluated are not run again) -> ``candidates/selected.json``;
 4. ``eval:NAME`` for ``val2`` and each extra evaluation - ``policies eval TRIAL/candidates
-   --checkpoint selected`` into ``TRIAL/eval/NAME``.
+   --checkpoint selected --sim SIM --pedestrian-model MODEL`` into ``TRIAL/eval/NAME``
+   (:meth:`CliTrialRunner.eval_argv`).
 
 Each command's output goes to ``TRIAL/logs/<stage>.log``, headed by the command line. The
 commands are the same functions as the ``policies`` command line (``policies.cli.main``), run as
@@ -169,6 +170,12 @@ class CliTrialRunner:
         stage = f"eval:{evaluation.name}"
         if status.stage_done(stage):
             return
+        self._command(stage, self.eval_argv(trial, evaluation, folder), folder, status)
+        status.end_stage(stage)
+
+    def eval_argv(self, trial: Trial, evaluation: EvaluationSpec, folder: Path) -> list[str]:
+        """``policies eval`` arguments of ``evaluation`` of ``trial`` (in ``folder``): the selected checkpoint,
+        its task, scenes, split, episodes, simulator and pedestrian model (both always named)."""
         task = trial.task if evaluation.task == TRIAL_SCENES else evaluation.task
         if evaluation.scenes == TRIAL_SCENES:
             scenes = str(trial_scenes(self.fixed, trial.num_train_scenes))
@@ -177,12 +184,12 @@ class CliTrialRunner:
         episodes = evaluation.episodes or self.protocol.val2_episodes
         argv = ["eval", str(folder / "candidates"), "--checkpoint", "selected", "--split", evaluation.split]
         argv += ["--task", task, "--scenes", scenes, "--episodes", str(episodes), "--seed", "0"]
+        argv += ["--sim", evaluation.sim, "--pedestrian-model", evaluation.pedestrian_model]
         argv += ["--workers", str(self.protocol.eval_workers), "--plots", str(self.protocol.plots)]
         argv += ["--data-dir", self.fixed.data_dir, "--out", str(folder / "eval" / evaluation.name), "--quiet"]
         if evaluation.pedestrians is not None:
             argv += ["--pedestrians", str(evaluation.pedestrians)]
-        self._command(stage, argv, folder, status)
-        status.end_stage(stage)
+        return argv
 
     # ----- one command -----
     def _command(self, stage: str, argv: list[str], folder: Path, status: StatusFile) -> None:

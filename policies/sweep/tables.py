@@ -9,6 +9,8 @@ and the standard deviation over seeds (n - 1; "-" with one seed), as the paper p
   without and with Dyn (6 pedestrians), at one training-scene count.
 - :func:`arms_by_metrics` - Table III: rows the augmentations, columns metrics (InteractiveNav:
   success, SPL, effort efficiency, INS), for one evaluation.
+- :func:`transfer_drops` - the transfer drop of each arm: val2 against a transfer evaluation, split by
+  its kinematic counterpart into the scene-style gap and the simulator gap.
 - :func:`regime` - success on the training scenes against val2 (the overfitting the paper studies).
 """
 
@@ -23,7 +25,17 @@ from policies.sweep.findings import DYN_PEDESTRIANS, own_pedestrians
 from policies.sweep.results import OutcomeIndex
 from policies.sweep.spec import PRIMARY, Arm
 
-__all__ = ["IMAGE_ROWS", "arm_name", "arms_by_metrics", "cell", "heatmap", "markdown_table", "regime"]
+__all__ = [
+    "DROP_COLUMNS",
+    "IMAGE_ROWS",
+    "arm_name",
+    "arms_by_metrics",
+    "cell",
+    "heatmap",
+    "markdown_table",
+    "regime",
+    "transfer_drops",
+]
 
 IMAGE_ROWS = ("none", "crop", "cutout", "crop+cutout")
 """The heatmap's rows: every combination of Crop and Cutout."""
@@ -148,3 +160,62 @@ def regime(outcomes: OutcomeIndex, train: str = "train") -> list[tuple[Arm, tupl
         for arm in outcomes.arms(train)
         if outcomes.has(arm, PRIMARY)
     ]
+
+
+DROP_COLUMNS = ("val2", "kinematic", "transfer", "drop", "scenes", "simulator")
+"""The keys of a :func:`transfer_drops` row: success on val2, on the kinematic counterpart and on the
+transfer; the drop val2 - transfer and its parts val2 - kinematic (scenes) and kinematic - transfer
+(simulator)."""
+
+
+def transfer_drops(outcomes: OutcomeIndex, evaluation: str, kinematic: str | None = None, metric: str = "success"):
+    """``{(task, K): {arm: {key: cell or None}}}`` (keys :data:`DROP_COLUMNS`; rows in :func:`arm_order`) for
+    the arms with val2 and ``evaluation``; the differences are per seed (the seeds both have), then
+    :func:`cell`. Without ``kinematic`` (or its data), its three cells are None."""
+    groups: dict[tuple[str, int], dict] = {}
+    for arm in outcomes.arms(evaluation):
+        if not outcomes.has(arm, PRIMARY):
+            continue
+        val2, transfer = _by_seed(outcomes, arm, PRIMARY, metric), _by_seed(outcomes, arm, evaluation, metric)
+        middle = _by_seed(outcomes, arm, kinematic, metric) if kinematic and outcomes.has(arm, kinematic) else None
+        row = {
+            "val2": cell(list(val2.values())),
+            "transfer": cell(list(transfer.values())),
+            "drop": _difference(val2, transfer),
+            "kinematic": None if middle is None else cell(list(middle.values())),
+            "scenes": None if middle is None else _difference(val2, middle),
+            "simulator": None if middle is None else _difference(middle, transfer),
+        }
+        groups.setdefault((arm.task, arm.num_train_scenes), {})[arm] = row
+    return {
+        key: dict(sorted(rows.items(), key=lambda item: arm_order(item[0]))) for key, rows in sorted(groups.items())
+    }
+
+
+def _by_seed(outcomes: OutcomeIndex, arm: Arm, evaluation: str, metric: str) -> dict[int, float]:
+    return {
+        s: outcomes.record(arm, evaluation, s)["metrics"].get(metric, math.nan) for s in outcomes.seeds(arm, evaluation)
+    }
+
+
+def _difference(first: dict[int, float], second: dict[int, float]) -> tuple[float, float, int]:
+    """:func:`cell` of first - second per seed, over the seeds both have."""
+    return cell([first[s] - second[s] for s in sorted(set(first) & set(second))])
+
+
+def drops_markdown(rows: dict, header: Sequence[str], seeds: int | None = None) -> str:
+    """A :func:`transfer_drops` group as a table: ``header`` names the arm column and each of
+    :data:`DROP_COLUMNS` that has data (the kinematic ones are left out when no row has them)."""
+    keys = [k for k in DROP_COLUMNS if any(v[k] is not None for v in rows.values())]
+    names = dict(zip(DROP_COLUMNS, header[1:]))
+    body = [
+        [arm_name(arm)]
+        + [_signed(v[k], seeds) if k in ("drop", "scenes", "simulator") else cell_text(v[k], seeds) for k in keys]
+        for arm, v in rows.items()
+    ]
+    return markdown_table([header[0], *(names[k] for k in keys)], body)
+
+
+def _signed(entry, seeds: int | None) -> str:
+    text = cell_text(entry, seeds)
+    return text if text == "-" or text.startswith("-") else f"+{text}"

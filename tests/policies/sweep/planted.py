@@ -18,12 +18,31 @@ import numpy as np
 from policies.sweep.spec import Arm, Trial
 from policies.sweep.trials import StatusFile
 
-EVALUATED_TASKS = {"transfer-interactivenav": "interactivenav", "socialnav": "socialnav"}
+EVALUATED_TASKS = {
+    "transfer-interactivenav": "interactivenav",
+    "transfer-interactivenav-kinematic": "interactivenav",
+    "socialnav": "socialnav",
+}
 """The task an evaluation of that name runs (else the trial's own)."""
 
+EVALUATED_SCENES = {"transfer-interactivenav": "procgen-cad", "transfer-interactivenav-kinematic": "procgen-cad"}
+"""The scenes an evaluation of that name runs on (else procgen-scan)."""
 
-def record(arm: Arm, seed: int, evaluation: str, successes, sha: str | None = None, extra: dict | None = None) -> dict:
-    """One results record of ``arm`` / ``seed`` on ``evaluation`` with these per-episode successes."""
+EVALUATED_SIMS = {"transfer-interactivenav": "dynamic"}
+"""The simulator an evaluation of that name runs in (else kinematic), as the shipped specs say."""
+
+
+def record(
+    arm: Arm,
+    seed: int,
+    evaluation: str,
+    successes,
+    sha: str | None = None,
+    extra: dict | None = None,
+    sim: str | None = None,
+) -> dict:
+    """One results record of ``arm`` / ``seed`` on ``evaluation`` with these per-episode successes
+    (``sim`` None: :data:`EVALUATED_SIMS`'s)."""
     successes = [float(s) for s in successes]
     sha = sha or hashlib.sha256(f"{evaluation}-{len(successes)}".encode()).hexdigest()
     episodes = [
@@ -46,11 +65,13 @@ def record(arm: Arm, seed: int, evaluation: str, successes, sha: str | None = No
         "evaluation": evaluation,
         "eval": {
             "task": EVALUATED_TASKS.get(evaluation, arm.task),
-            "scenes": "procgen-scan",
-            "split": "val2",
+            "scenes": EVALUATED_SCENES.get(evaluation, "procgen-scan"),
+            "split": "test" if evaluation in EVALUATED_SCENES else "val2",
             "pedestrians": 0,
             "episodes": len(successes),
             "episodes_sha256": sha,
+            "sim": sim or EVALUATED_SIMS.get(evaluation, "kinematic"),
+            "pedestrian_model": "paper",
         },
         "selected": {"checkpoint": "model_0010", "episodes": 4, "candidates": [{"checkpoint": "model_0010"}]},
         "metrics": metrics,
@@ -69,6 +90,7 @@ def planted_records(
     evaluation: str = "val2",
     seed: int = 0,
     difficulty: np.ndarray | None = None,
+    sim: str | None = None,
 ) -> list[dict]:
     """Records of every arm at ``rates[arm]`` success on ``episodes`` shared episodes, per seed.
 
@@ -78,7 +100,9 @@ def planted_records(
     """
     rng = np.random.default_rng(seed)
     draws = rng.random((len(seeds), episodes)) if difficulty is None else difficulty
-    return [record(arm, s, evaluation, draws[k] < rate) for arm, rate in rates.items() for k, s in enumerate(seeds)]
+    return [
+        record(arm, s, evaluation, draws[k] < rate, sim=sim) for arm, rate in rates.items() for k, s in enumerate(seeds)
+    ]
 
 
 @dataclass(frozen=True)

@@ -32,14 +32,23 @@ VAL2 = {
     arm(2, 0, "crop+cutout"): 0.33,
     arm(2, 6, "crop"): 0.62,
 }
-TRANSFER = {arm(2, 0): 0.30, arm(2, 6): 0.50, arm(2, 0, "crop"): 0.36, arm(2, 0, "cutout"): 0.34}
+# transfer-interactivenav (sim dynamic): drops from val2 of none 10, Dyn 2, Crop 14, Cutout 15 points
+TRANSFER = {arm(2, 0): 0.20, arm(2, 6): 0.48, arm(2, 0, "crop"): 0.26, arm(2, 0, "cutout"): 0.30}
 TRAIN = {arm(2, 0): 0.80, arm(2, 6): 0.75}
 
 
-def planted_sweep(val2=VAL2, transfer=TRANSFER, train=TRAIN, seeds=(0, 1, 2)) -> list[dict]:
+def planted_sweep(
+    val2=VAL2, transfer=TRANSFER, train=TRAIN, seeds=(0, 1, 2), transfer_sim=None, kinematic=None
+) -> list[dict]:
     records = planted_records(val2, seeds=seeds, episodes=300, evaluation="val2", seed=0)
     if transfer:
-        records += planted_records(transfer, seeds=seeds, episodes=300, evaluation="transfer-interactivenav", seed=1)
+        records += planted_records(
+            transfer, seeds=seeds, episodes=300, evaluation="transfer-interactivenav", seed=1, sim=transfer_sim
+        )
+    if kinematic:
+        records += planted_records(
+            kinematic, seeds=seeds, episodes=300, evaluation="transfer-interactivenav-kinematic", seed=3
+        )
     if train:
         records += planted_records(train, seeds=seeds, episodes=100, evaluation="train", seed=2)
     return records
@@ -58,7 +67,8 @@ def test_every_finding_holds_where_the_planted_effects_say_so():
     assert one[0].estimate.value == pytest.approx(0.1, abs=0.03)  # mean of +0.20 and +0.00
     assert results[2].parts[0].estimate.value == pytest.approx(0.2, abs=0.03)  # +0.20 at 2 scenes - 0 at 16
     assert results[4].parts[0].estimate.value == pytest.approx(0.12, abs=0.03)  # 0.62 - 0.50, the smaller gain
-    assert results[5].parts[1].estimate.value == pytest.approx(0.14, abs=0.03)  # 0.50 - 0.36 (crop, the closer)
+    (five,) = results[5].parts  # Crop's drop (14 points) minus Dyn's (2), the closer of Crop and Cutout
+    assert five.estimate.value == pytest.approx(0.12, abs=0.03) and "sim dynamic" in five.label
 
 
 @pytest.mark.parametrize(
@@ -77,6 +87,18 @@ def test_the_verdict_follows_the_data(change, finding, expected):
 
 def test_transfer_where_an_image_augmentation_beats_dyn_does_not_hold():
     assert verdicts(planted_sweep(transfer={**TRANSFER, arm(2, 0, "cutout"): 0.7}))[5] == "does not hold"
+
+
+def test_finding_5_compares_the_transfer_drops_not_the_transfer_success():
+    # Dyn still has the best transfer success (0.40 against 0.36), but loses 10 points to Crop's 4 and Cutout's 9
+    transfer = {arm(2, 0): 0.20, arm(2, 6): 0.40, arm(2, 0, "crop"): 0.36, arm(2, 0, "cutout"): 0.36}
+    assert verdicts(planted_sweep(transfer=transfer))[5] == "does not hold"
+
+
+def test_finding_5_reads_only_a_transfer_in_the_dynamic_simulator():
+    (five,) = {f.number: f for f in evaluate(OutcomeIndex(planted_sweep(transfer_sim="kinematic")), 200)}[5].parts
+    assert five.verdict == "not run"
+    assert "needs a transfer evaluation with sim: dynamic" in five.reason and "kinematic simulator" in five.reason
 
 
 def test_findings_without_their_arms_are_not_run():
@@ -131,12 +153,21 @@ def test_the_report_writes_the_tables_the_heatmap_and_the_computed_verdicts(tmp_
     crop_cutout = next(line for line in heatmap.splitlines() if line.startswith("| Crop+Cutout |"))
     assert crop_cutout.endswith("| - |")  # Crop+Cutout with Dyn: not in the sweep
 
-    transfer = section(text, "## Table III-style")
-    assert "| | Success | SPL | Effort Efficiency | INS |" in transfer.replace("|  |", "| |")
+    transfer = section(text, "## Table III-style: `transfer-interactivenav`")
+    assert "procgen-cad test, 0 pedestrians (paper), 300 episodes, sim dynamic)" in transfer.splitlines()[0]
+    header = "| | Success (dynamic) | SPL (dynamic) | Effort Efficiency (dynamic) | INS (dynamic) |"
+    assert header in transfer.replace("|  |", "| |")
+    tables = transfer.split("Transfer drop")
     names = [
-        line.split("|")[1].strip() for line in transfer.splitlines() if line.startswith("| ") and "---" not in line
+        line.split("|")[1].strip() for line in tables[0].splitlines() if line.startswith("| ") and "---" not in line
     ]
     assert names[1:] == ["No augmentation", "Dynamic", "Crop", "Cutout"]
+    drops = tables[1]
+    assert (
+        "| | val2 success (PointNav, procgen-scan val2, kinematic) | `transfer-interactivenav` success "
+        "(InteractiveNav, procgen-cad test, dynamic) | drop (points) |" in drops.replace("|  |", "| |")
+    )
+    assert "scene-style and the simulator gap are not separated" in drops and "simulator gap |" not in drops
 
     regime = section(text, "## Training scenes against unseen scenes")
     assert "pointnav, 2 scenes, 0 ppl, none" in regime and "gap (points)" in regime
@@ -144,6 +175,33 @@ def test_the_report_writes_the_tables_the_heatmap_and_the_computed_verdicts(tmp_
     cost = section(text, "## Cost")
     assert "| pointnav-k2-p0-none-seed0 | done | 390000 | 10.0 | 650 | 3.0 |" in cost
     assert "training 650 environment steps/s" in cost
+
+
+def test_a_kinematic_counterpart_splits_the_transfer_drop_into_scenes_and_simulator(tmp_path):
+    kinematic = {arm(2, 0): 0.25, arm(2, 6): 0.50, arm(2, 0, "crop"): 0.30, arm(2, 0, "cutout"): 0.40}
+    sweep = tmp_path / "sweep"
+    write_sweep(sweep, planted_sweep(kinematic=kinematic))
+    assert main(["report", str(sweep), "--replicates", "200"]) == 0
+    text = (sweep / "report.md").read_text()
+    scenes_only = section(text, "## Transfer: `transfer-interactivenav-kinematic`")
+    assert (
+        "sim kinematic)" in scenes_only.splitlines()[0] and "| Success (kinematic) | SPL (kinematic) |" in scenes_only
+    )
+    drops = section(text, "## Table III-style: `transfer-interactivenav`").split("Transfer drop")[1]
+    assert (
+        "| val2 success (PointNav, procgen-scan val2, kinematic) | `transfer-interactivenav-kinematic` success "
+        "(InteractiveNav, procgen-cad test, kinematic) | `transfer-interactivenav` success (InteractiveNav, "
+        "procgen-cad test, dynamic) | drop (points) | scene-style + task gap | simulator gap |" in drops
+    )
+    crop = next(line for line in drops.splitlines() if line.startswith("| Crop |")).split("|")[2:-1]
+    val2, middle, dynamic, drop, scenes, simulator = (float(c.split("±")[0].replace("+", "")) for c in crop)
+    assert drop == pytest.approx(val2 - dynamic, abs=0.11) and drop == pytest.approx(scenes + simulator, abs=0.11)
+    planted = {
+        seed: (np.random.default_rng(seed).random((3, 300)) < rate).mean() * 100
+        for seed, rate in ((0, 0.40), (3, 0.30), (1, 0.26))
+    }  # planted_records' draws: val2, the kinematic, the dynamic
+    assert (val2, middle, dynamic) == tuple(pytest.approx(planted[seed], abs=0.051) for seed in (0, 3, 1))
+    assert "evaluated `transfer-interactivenav-kinematic`" not in text  # no Table I-style table of it
 
 
 def test_a_report_of_a_folder_without_results_fails_in_one_line(tmp_path, capsys):

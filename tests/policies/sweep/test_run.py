@@ -167,3 +167,38 @@ def test_parallel_local_trials_all_finish(tmp_path):
     summary, _ = sweep(tmp_path, FakeRunner(str(tmp_path / "calls.jsonl"), fail=(IDS[3],)), max_parallel=3)
     assert sorted(summary.done) == IDS[:3] and list(summary.failed) == [IDS[3]]
     assert len(load_results(tmp_path / "out" / "results.jsonl")) == 4
+
+
+def test_a_record_names_the_simulator_and_pedestrian_model_its_evaluation_ran_in(tmp_path):
+    from policies.sweep.results import build_records, eval_sim
+    from policies.sweep.spec import EvaluationSpec, Trial
+
+    trial = Trial(
+        "pointnav",
+        1,
+        0,
+        "none",
+        0,
+        evaluations=(EvaluationSpec("val2"), EvaluationSpec("cad", scenes="procgen-cad", sim="dynamic")),
+    )
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "config.yaml").write_text(yaml.safe_dump({"sim": "kinematic"}))
+    (tmp_path / "candidates").mkdir()
+    selected = {"checkpoint": "model_0001.pt", "split": "val1", "episodes": 2, "success": 0.5, "spl": 0.4}
+    selected["candidates"] = [{"checkpoint": "model_0001", "iteration": 1, "env_steps": 64}]
+    (tmp_path / "candidates" / "selected.json").write_text(json.dumps(selected))
+    for name, sim in (("val2", "kinematic"), ("cad", "dynamic")):
+        out = tmp_path / "eval" / name
+        out.mkdir(parents=True)
+        metrics = {"task": "pointnav", "pedestrians": 0, "episodes": 1, "episodes_sha256": name}
+        metrics["metrics"] = {"success": {"mean": 1.0, "std": 0.0}}
+        if name == "cad":
+            metrics.update(sim=sim, pedestrian_model="paper")  # metrics.json names them; val2's here does not
+        (out / "metrics.json").write_text(json.dumps(metrics))
+        (out / "episodes.jsonl").write_text(json.dumps({"index": 0, "episode_id": "0", "success": 1.0}) + "\n")
+    records = build_records(trial, tmp_path, "fake", {})
+    assert [(r["evaluation"], r["eval"]["sim"], r["eval"]["pedestrian_model"]) for r in records] == [
+        ("val2", "kinematic", "paper"),  # from the evaluation spec where metrics.json lacks it
+        ("cad", "dynamic", "paper"),
+    ]
+    assert eval_sim({"eval": {}}) == "kinematic"  # records written before sweeps named the simulator

@@ -67,6 +67,8 @@ def check_results(out: Path) -> list[dict]:
         "procgen-cad",
         "test",
     )
+    assert (transfer["eval"]["sim"], transfer["eval"]["pedestrian_model"]) == ("dynamic", "paper")
+    assert by_name[(TRIALS[0], "val2")]["eval"]["sim"] == "kinematic"
     assert {"effort_efficiency", "ins"} <= set(transfer["metrics"]) and "ins" in transfer["episodes"][0]
     assert (
         by_name[(TRIALS[0], "val2")]["eval"]["episodes_sha256"]
