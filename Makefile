@@ -2,9 +2,10 @@
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.dynnav-installed
+MUTATION_STAMP := $(VENV)/.dynnav-mutation-installed
 TORCH  ?= torch==2.13.0
 
-.PHONY: setup lint format test demo bench clean
+.PHONY: setup lint format test demo bench mutation clean
 
 setup: $(STAMP)
 
@@ -31,8 +32,18 @@ test: $(STAMP)
 demo: $(STAMP)
 	$(PY) tools/demo.py --out runs/demo
 
+# every bench/*.py but mutation.py (hours; `make mutation`)
 bench: $(STAMP)
-	for b in bench/*.py; do echo "== $$b"; $(PY) $$b || exit 1; done
+	for b in $(filter-out bench/mutation.py,$(sort $(wildcard bench/*.py))); do echo "== $$b"; $(PY) $$b || exit 1; done
+
+$(MUTATION_STAMP): $(STAMP)
+	$(PY) -m pip install -q -e '.[mutation]'
+	touch $(MUTATION_STAMP)
+
+# mutation testing of the core modules, at low priority; hours on 2 cores for all of them. A quick
+# estimate: make mutation MUTATION_ARGS='--module tasks --max-mutants 40'
+mutation: $(MUTATION_STAMP)
+	nice -n 19 $(PY) bench/mutation.py $(MUTATION_ARGS)
 
 clean:
 	rm -rf $(VENV) runs build *.egg-info

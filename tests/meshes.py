@@ -30,6 +30,12 @@ def scene_of(*parts, name: str = "test") -> Scene:
     )
 
 
+def walled_room(name: str = "walled_room") -> Scene:
+    """A 6 x 4 m floor split by a 0.2 m wall from y = 0 to y = 3 at x = 3: one island, and the geodesic
+    between the two halves goes round the wall's end (up to 4x the straight line)."""
+    return scene_of(quad(0, 0, 6, 4), box((3.0, 0.0, 0.0), (3.2, 3.0, 2.0)), name=name)
+
+
 def write_boxes(path, boxes) -> str:
     """A mesh file (format from the suffix, e.g. .ply) of axis-aligned boxes
     (x_min, y_min, z_min, x_max, y_max, z_max), z up; returns the path as a string."""

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from policies.envs import NavEnv, NavEnvConfig
-from policies.envs.challenge import free_space_oracle_steps, psc, socialnav_score, stl
+from policies.envs.challenge import ChallengeCamera, free_space_oracle_steps, psc, socialnav_score, stl
 from policies.envs.tasks import SocialNavTask, StepFacts, TaskError
 from scenekit.episodes import EpisodeSettings, PointNavEpisode
 from scenekit.render.depth import DepthSensorSettings
@@ -44,6 +44,8 @@ def test_the_free_space_oracle_walks_the_geodesic_at_the_pedestrian_speed():
     assert free_space_oracle_steps(3.2, 0.2, 0.5, 0.1) == 59
     assert free_space_oracle_steps(3.21, 0.2, 0.5, 0.1) == 60
     assert free_space_oracle_steps(0.1, 0.2, 0.5, 0.1) == 0
+    assert free_space_oracle_steps(0.2, 0.2, 0.5, 0.1) == 0  # starts on the success circle
+    assert free_space_oracle_steps(0.25, 0.2, 0.5, 0.1) == 0  # one step gets there: index 0
 
 
 def test_socialnav_task_reports_stl_psc_and_the_score_of_a_hand_computed_episode():
@@ -68,6 +70,46 @@ def test_socialnav_without_an_oracle_has_no_stl_and_bad_oracles_raise():
     assert "stl" not in task.metrics() and "psc" in task.metrics()
     with pytest.raises(TaskError, match="oracle steps"):
         task.set_oracle_steps(-1)
+
+
+class _Ramps:
+    """A fake depth source of 3 x 4 pixels: pixel (row r, column c) reads 10 r + c; records its calls."""
+
+    settings = DepthSensorSettings(width=4, height=3, num_threads=1)
+
+    def __init__(self):
+        self.calls, self.closed = [], 0
+
+    def render(self, position, yaw, actors=None):
+        self.calls.append((tuple(position), yaw, actors))
+        return (10.0 * np.arange(3)[:, None] + np.arange(4)[None, :]).astype(np.float32)
+
+    def close(self):
+        self.closed += 1
+
+
+def test_the_challenge_camera_upsamples_bilinearly_and_holds_the_edge_pixels():
+    camera = ChallengeCamera(_Ramps(), 8, 5)  # 4 -> 8 columns, 3 -> 5 rows
+    image = camera.render(np.zeros(3), 0.0)
+    assert image.shape == (5, 8) and image.dtype == np.float32
+    # pixel centers aligned: output column k samples source column (k + 0.5) * 4 / 8 - 0.5, clamped to [0, 3]
+    columns = np.clip((np.arange(8) + 0.5) * 0.5 - 0.5, 0.0, 3.0)
+    rows = np.clip((np.arange(5) + 0.5) * 0.6 - 0.5, 0.0, 2.0)
+    assert np.allclose(image, 10.0 * rows[:, None] + columns[None, :], atol=1e-5)
+    assert image[0, 0] == 0.0 and image[-1, -1] == pytest.approx(23.0, abs=1e-5)
+
+
+def test_the_challenge_camera_renders_each_frame_of_a_batch_with_its_own_pose_and_closes_its_source():
+    source = _Ramps()
+    camera = ChallengeCamera(source, 4, 3)
+    frames = camera.render_batch([np.zeros(3), np.ones(3)], [0.5, 1.5], ["a", "b"])
+    assert frames.shape == (2, 3, 4)
+    assert source.calls == [((0.0, 0.0, 0.0), 0.5, "a"), ((1.0, 1.0, 1.0), 1.5, "b")]
+    camera.render_batch([np.zeros(3)] * 2, [0.0, 0.0], actors="shared")
+    assert [call[2] for call in source.calls[2:]] == ["shared", "shared"]
+    camera.close()
+    assert source.closed == 1
+    ChallengeCamera(type("NoClose", (), {"settings": _Ramps.settings})(), 4, 3).close()  # nothing to close
 
 
 # ------------------------------------------------------------------ in NavEnv

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import pytest
@@ -16,6 +17,7 @@ from policies.envs.tasks import (
     TaskSettings,
     make_task,
 )
+from scenekit.robot import LOCOBOT
 
 
 def facts(
@@ -188,6 +190,15 @@ def test_tasks_by_name_and_their_pedestrian_defaults():
         make_task("objectnav")
 
 
+def test_make_task_hands_its_settings_and_robot_to_the_task():
+    settings, heavy = TaskSettings(max_steps=7), dataclasses.replace(LOCOBOT, mass=5.0)
+    task = make_task("interactivenav", settings, heavy)
+    assert task.settings is settings and task.robot is heavy
+    task.begin(2.0, 2.0, 0, 1)
+    task.step(StepFacts(True, False, False, 0.1, 0.1, 1.0, False, math.inf, 5.0, 0.0))
+    assert task.metrics()["kinematic_disturbance"] == 0.5  # M p = 5 kg * 1 m = the objects' 5 kg m
+
+
 def test_task_settings_are_checked():
     with pytest.raises(TaskError, match="success_radius"):
         TaskSettings(success_radius=0.0)
@@ -200,3 +211,14 @@ def test_task_settings_are_checked():
     ):
         TaskSettings.from_dict({"succes_radius": 0.2})
     assert TaskSettings.from_dict({"max_steps": 10}).max_steps == 10
+
+
+def test_zero_weights_are_valid_and_a_bad_weight_names_its_setting_and_interval():
+    free = TaskSettings(slack_penalty=0, backward_penalty=0, collision_penalty=0, success_reward=0)
+    assert (free.slack_penalty, free.backward_penalty, free.collision_penalty, free.success_reward) == (0.0,) * 4
+    assert all(type(value) is float for value in (free.slack_penalty, free.success_reward))
+    bad_penalty = r"^TaskSettings\.collision_penalty: expected a number in \[0, 1e\+06\], got -1$"
+    with pytest.raises(TaskError, match=bad_penalty):
+        TaskSettings(collision_penalty=-1)
+    with pytest.raises(TaskError, match=r"^TaskSettings\.personal_space: expected a number in \(0, 10\], got 0$"):
+        TaskSettings(personal_space=0)
