@@ -140,6 +140,7 @@ class DynamicWorld(PushWorld):
         self._clear_objects()
         self._client.removeBody(self.agent)  # created after the boxes: removed before them
         super().use(proxy)
+        self._static = frozenset(self._boxes)  # drive's contact test, built once per proxy
         self.agent = self._create_agent()
 
     def reset(self, placement: Placement, agent_xy, agent_yaw: float) -> None:
@@ -167,7 +168,7 @@ class DynamicWorld(PushWorld):
         s = self.robot_settings
         left, right = wheel_targets(float(linear), float(angular), s)
         wheels, targets, torques = list(self._body.wheels), [left, right], [s.max_wheel_torque] * 2
-        static, floor = set(self._boxes), self._floor
+        static, floor = self._static, self._floor
         collided = False
         before = self._position.copy()
         for _ in range(s.substeps):

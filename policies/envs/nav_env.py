@@ -111,6 +111,11 @@ class NavEnv:
         self.config = c = config
         self.task = make_task(c.task, c.task_settings, c.robot)
         self._pedestrians = self.task.default_pedestrians if c.pedestrians is None else int(c.pedestrians)
+        self._view = c.depth  # what the camera sees (the render's settings, and the objects' view culling)
+        if c.camera == "challenge":
+            from policies.envs.challenge import CHALLENGE_CAMERA
+
+            self._view = CHALLENGE_CAMERA
         self.source = EpisodeSource(
             c.scenes,
             c.episodes,
@@ -139,11 +144,6 @@ class NavEnv:
             from policies.envs.push_world import PushWorld
 
             self.objects = PushWorld(c.robot.radius, c.robot.height, c.robot.mass, c.step_seconds, c.interactive)
-        self._view = c.depth
-        if c.camera == "challenge":
-            from policies.envs.challenge import CHALLENGE_CAMERA
-
-            self._view = CHALLENGE_CAMERA
         h, w = c.depth.height, c.depth.width
         self.observation_space = {
             "depth": Box((1, h, w), np.float32, (0.0,), (1.0,)),
@@ -160,17 +160,12 @@ class NavEnv:
 
     def _make_depth(self, scene):
         c = self.config
-        settings = c.depth
-        if c.camera == "challenge":
-            from policies.envs.challenge import CHALLENGE_CAMERA
-
-            settings = CHALLENGE_CAMERA
         if c.depth_source == "pybullet":
             from policies.envs.pybullet_camera import PybulletDepthCamera
 
-            source = PybulletDepthCamera(scene, settings)
+            source = PybulletDepthCamera(scene, self._view)
         else:
-            source = DepthSensor(scene, settings)
+            source = DepthSensor(scene, self._view)
         if c.camera == "challenge":
             from policies.envs.challenge import ChallengeCamera
 
