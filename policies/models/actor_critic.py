@@ -60,6 +60,7 @@ from policies.config import ACTION_MEANS, PRECISIONS
 from policies.models.auxiliary import AuxiliaryLosses, attach, parse_aux
 from policies.models.distributions import GaussianStopDistribution, deterministic_stop_action, stop_logit_bias
 from policies.models.encoders import ModelError, build_encoder
+from policies.models.sequences import EpisodeEnds, lstm_over_episodes, pad_episodes
 from scenekit.seeding import derive_seed
 
 
@@ -326,14 +327,40 @@ class DepthLSTMModel(nn.Module):
             features = self._step_input(obs)
             with _single_step_lstm(features.device):
                 return self.rnn(features).squeeze(0)
+        if hidden_state is None:
+            raise ModelError("an update batch (masks given) needs the hidden states of its trajectories")
+        if isinstance(masks, EpisodeEnds):
+            return self._latent_in_rollout_order(obs, masks, hidden_state)
         depth = obs[self.image_group]  # [T, N, C, H, W], zero-padded after each trajectory's end
         valid = self._encode(depth[masks])  # [n_valid, F], time-major like masks.nonzero()
         visual = valid.new_zeros(*masks.shape, valid.shape[-1])
         visual[masks] = valid
         state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
-        if hidden_state is None:
-            raise ModelError("an update batch (masks given) needs the hidden states of its trajectories")
         padded, _ = self.rnn.rnn(torch.cat([visual, self.state_fc(state)], dim=-1), hidden_state)  # [T, traj, H]
+        self._auxiliary_losses(padded, visual, state, masks)
+        return unpad_trajectories(padded, masks)
+
+    def _latent_in_rollout_order(
+        self, obs: TensorDict, ends: EpisodeEnds, hidden_state: tuple[torch.Tensor, torch.Tensor]
+    ) -> torch.Tensor:
+        """The update pass over a batch in rollout order (:mod:`policies.models.sequences`): every
+        stored frame encoded as it lies, the LSTM reset where episodes end; ``[T, N, H]``."""
+        depth = obs[self.image_group]  # [T, N, C, H, W]
+        steps, envs = depth.shape[:2]
+        visual = self._encode(depth.flatten(0, 1)).view(steps, envs, -1)
+        state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
+        features = torch.cat([visual, self.state_fc(state)], dim=-1)
+        belief = lstm_over_episodes(self.rnn.rnn, features, ends, hidden_state)
+        if self.aux is not None and torch.is_grad_enabled():  # the tasks must not look across an episode end
+            sizes = (belief.shape[-1], visual.shape[-1], state.shape[-1])
+            padded, masks = pad_episodes(torch.cat([belief, visual, state], dim=-1), ends)
+            self._auxiliary_losses(*padded.split(sizes, dim=-1), masks)
+        return belief
+
+    def _auxiliary_losses(
+        self, padded: torch.Tensor, visual: torch.Tensor, state: torch.Tensor, masks: torch.Tensor
+    ) -> None:
+        """Set ``_aux_loss`` from the padded trajectories ``[T, traj, ...]`` of an update batch (training only)."""
         if self.aux is not None and torch.is_grad_enabled():
             # the stop supervision trains the head even while the stop warms up (it does not act then)
             stop_logits = self.stop_head(padded) if "stop" in self.aux.heads else None
@@ -347,7 +374,6 @@ class DepthLSTMModel(nn.Module):
                 stop_logits=stop_logits,
                 action_means=means,
             )
-        return unpad_trajectories(padded, masks)
 
     def _aux_generator_on(self, device: torch.device) -> torch.Generator:
         if self._aux_generator is None or self._aux_generator.device != device:

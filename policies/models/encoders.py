@@ -127,6 +127,12 @@ class ResNetEncoder(nn.Module):
 class NatureCNN(nn.Module):
     """Three convolutions (width, 2 width, 2 width), kernels 8/4/3, strides 4/2/1, ReLU, flattened.
 
+    The convolutions run in the channels-last memory layout (weights and activations; the output's
+    feature order is the usual ``(C, H, W)`` flattening): on a 2-core AVX2 CPU oneDNN's channels-last
+    kernels take the 64x64 encoder's forward + backward from 318 to 181 ms per 1,024 frames, the
+    first layer (one input channel, 8x8 stride 4) from 170 to 22 ms (``bench/learner_throughput.py``).
+    The arithmetic is the same up to the order of floating-point sums.
+
     Parameters
     ----------
     input_shape : (C, H, W) of the frames it will see; H and W at least 36 pixels.
@@ -147,12 +153,13 @@ class NatureCNN(nn.Module):
             nn.ReLU(inplace=True),
             nn.Flatten(),
         )
+        self.layers.to(memory_format=torch.channels_last)  # kept by .to(device) and load_state_dict
         with torch.no_grad():
             self.output_dim = int(self.layers(torch.zeros(1, channels, height, width_px)).shape[1])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """[B, C, H, W] -> [B, output_dim]."""
-        return self.layers(x)
+        return self.layers(x.contiguous(memory_format=torch.channels_last))
 
 
 def build_encoder(name: str, input_shape: tuple[int, int, int], width: int) -> nn.Module:

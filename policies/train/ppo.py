@@ -15,12 +15,12 @@ import warnings
 import torch
 from rsl_rl.algorithms import PPO
 from rsl_rl.env import VecEnv
-from rsl_rl.storage import RolloutStorage
 from rsl_rl.utils import resolve_callable, resolve_class, resolve_obs_groups
 from tensordict import TensorDict
 
 from policies.errors import ConfigError
 from policies.train.diagnostics import rollout_diagnostics
+from policies.train.storage import SequenceStorage
 
 DDPPO_FIELDS = ("normalize_advantage", "half_squared_value_loss", "adam_eps")
 """``PPOConfig`` fields rsl-rl's PPO does not take: applied here (DD-PPO's internals)."""
@@ -76,7 +76,9 @@ class SharedEncoderPPO(PPO):
 
     What differs from rsl-rl: the critic is built from the actor (so the optimizer holds each
     parameter once and clipping covers the whole network), the observation sets of actor and critic
-    must agree, the optimizer refuses steps on non-finite gradients, and DD-PPO's internals are
+    must agree, the update's recurrent minibatches keep the rollout's order instead of padded
+trajectories (:class:`policies.train.storage.SequenceStorage`), the optimizer refuses steps on
+non-finite gradients, and DD-PPO's internals are
     available (:data:`DDPPO_FIELDS`: unstandardized advantages, the value loss's 0.5, Adam's
     epsilon; the "linear" learning-rate schedule through :meth:`decay_learning_rate`).
     """
@@ -105,7 +107,7 @@ class SharedEncoderPPO(PPO):
         model_obs = env.raw_observations() if hasattr(env, "raw_observations") else obs
         actor = actor_class(model_obs, cfg["obs_groups"], "actor", env.num_actions, **actor_cfg).to(device)
         critic = critic_class(actor)
-        storage = RolloutStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
+        storage = SequenceStorage("rl", env.num_envs, cfg["num_steps_per_env"], obs, [env.num_actions], device)
         alg = alg_class(actor, critic, storage, device=device, **alg_cfg, multi_gpu_cfg=cfg["multi_gpu"])
         if "adam_eps" in own:  # the critic holds no parameters: the actor's are the whole network
             alg.optimizer = torch.optim.Adam(actor.parameters(), lr=alg.learning_rate, eps=own["adam_eps"])
@@ -127,6 +129,23 @@ class SharedEncoderPPO(PPO):
         self.learning_rate = self.base_learning_rate * max(0.0, 1.0 - done / max(total, 1))
         for group in self.optimizer.param_groups:
             group["lr"] = self.learning_rate
+
+    def reduce_parameters(self) -> None:
+        """Average the gradients over the torchrun processes: one all-reduce of all of them, packed.
+
+        rsl-rl's bucketed reduce takes flat views of the gradients, which the channels-last
+        convolution weights of :class:`policies.models.encoders.NatureCNN` do not allow (their
+        gradients are dense but not in the default layout); the critic holds no parameters."""
+        grads = [param.grad for param in self.actor.parameters() if param.grad is not None]
+        if not grads:
+            return
+        packed = torch.cat([grad.reshape(-1) for grad in grads])
+        torch.distributed.all_reduce(packed, op=torch.distributed.ReduceOp.SUM)
+        packed /= self.gpu_world_size
+        offset = 0
+        for grad in grads:
+            grad.copy_(packed[offset : offset + grad.numel()].view(grad.shape))
+            offset += grad.numel()
 
     def update(self) -> dict[str, float]:
         """rsl-rl's update, without its warning that the (parameterless) critic has nothing to clip; the

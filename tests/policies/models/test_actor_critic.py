@@ -12,7 +12,8 @@ from policies.config import ModelConfig
 from policies.envs.fake import FakeNavVecEnv
 from policies.errors import ConfigError
 from policies.models import DepthLSTMModel, DeterministicPolicy, ModelError, SharedCritic, export_policy, native_bf16
-from policies.models.encoders import BasicBlock, ResNetEncoder
+from policies.models.encoders import BasicBlock, NatureCNN, ResNetEncoder
+from policies.models.sequences import EpisodeEnds, lstm_over_episodes
 
 GROUPS = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
 SMALL = {"encoder_width": 8, "visual_features": 16, "state_features": 8, "rnn_hidden_dim": 16}
@@ -180,6 +181,66 @@ def test_padded_update_pass_reproduces_the_collection_outputs_encoding_only_vali
     assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in model.encoder.parameters())
 
 
+def padded_batch(record, dones):
+    """rsl-rl's layout of a collected record: padded trajectories, masks and their start states."""
+    padded, masks = split_and_pad_trajectories(torch.stack(record["obs"]), dones.unsqueeze(-1))
+    starts = torch.zeros_like(dones)
+    starts[0], starts[1:] = True, dones[:-1]
+    h = torch.stack(record["h"]).permute(2, 0, 1, 3)[starts.T].transpose(1, 0).contiguous()
+    c = torch.stack(record["c"]).permute(2, 0, 1, 3)[starts.T].transpose(1, 0).contiguous()
+    return padded, masks, (h, c)
+
+
+def update_pass(model, obs, masks, hidden):
+    """(means, values, parameter gradients) of one update pass over a batch."""
+    model.zero_grad()
+    model(obs, masks=masks, hidden_state=hidden, stochastic_output=True)
+    means = model.output_mean
+    values = SharedCritic(model)(obs, masks=masks, hidden_state=None)
+    (means.square().sum() + values.square().sum()).backward()
+    return means.detach(), values.detach(), [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in model.parameters()]
+
+
+@pytest.mark.parametrize("aux", ["", "inverse_dynamics,cpca,stop_box"])
+def test_rollout_order_update_pass_equals_the_padded_one_and_reproduces_collection(aux):
+    model, env = make_model(**SMALL, aux=aux)  # episodes of 5 steps: several ends inside the rollout
+    record = collect(model, env, steps=12)
+    dones = torch.stack(record["dones"])
+    assert dones[:-1].any(dim=1).sum() >= 2  # at least three LSTM segments
+    frames = count_encoder_frames(model)
+    hidden = (record["h"][0], record["c"][0])
+    means, values, grads = update_pass(model, torch.stack(record["obs"]), EpisodeEnds(dones), hidden)
+    assert frames == [torch.Size([12 * 3, 1, 48, 48])]  # the stored frames, none padded
+    torch.testing.assert_close(means, torch.stack(record["mean"]), atol=1e-5, rtol=1e-4)
+    torch.testing.assert_close(values, torch.stack(record["value"]), atol=1e-5, rtol=1e-4)
+    model.reseed(model.seed)  # the auxiliary tasks' negatives drawn again from the same state
+    padded_means, padded_values, padded_grads = update_pass(model, *padded_batch(record, dones))
+    torch.testing.assert_close(means, padded_means, atol=1e-6, rtol=1e-5)
+    torch.testing.assert_close(values, padded_values, atol=1e-6, rtol=1e-5)
+    for grad, padded_grad in zip(grads, padded_grads):
+        torch.testing.assert_close(grad, padded_grad, atol=1e-6, rtol=1e-4)
+    assert all(g.abs().sum() > 0 for g in grads[:2])  # the encoder learns
+
+
+def test_lstm_over_episodes_resets_exactly_where_episodes_end():
+    torch.manual_seed(0)
+    lstm = nn.LSTM(3, 4)
+    x = torch.randn(6, 2, 3)
+    dones = torch.zeros(6, 2, dtype=torch.bool)
+    dones[1, 0] = dones[3, 1] = dones[5, 0] = True  # the end at the last step changes nothing
+    h0 = (torch.randn(1, 2, 4), torch.randn(1, 2, 4))
+    out = lstm_over_episodes(lstm, x, EpisodeEnds(dones), h0)
+    for env, pieces in ((0, [(0, 2), (2, 6)]), (1, [(0, 4), (4, 6)])):
+        for index, (start, stop) in enumerate(pieces):
+            state = (h0[0][:, env : env + 1], h0[1][:, env : env + 1]) if index == 0 else None
+            expected, _ = lstm(x[start:stop, env : env + 1], state)
+            torch.testing.assert_close(out[start:stop, env : env + 1], expected)
+    with pytest.raises(ValueError, match="do not match"):
+        lstm_over_episodes(lstm, x, EpisodeEnds(dones[:, :1]), h0)
+    with pytest.raises(ValueError, match="bool"):
+        EpisodeEnds(dones.float())
+
+
 def test_critic_refuses_an_update_batch_the_actor_did_not_process():
     model, env = make_model(**SMALL)
     obs = torch.stack([env.get_observations()] * 2)
@@ -270,3 +331,24 @@ def test_goal_proximity_feeds_exp_of_minus_distance_over_scale_and_is_off_by_def
     assert not torch.allclose(without, expected)  # the feature reaches the actor
     with pytest.raises(ConfigError, match="goal_proximity"):
         ModelConfig(preset="cpu", goal_proximity=-1.0)
+
+
+def test_nature_cnn_runs_channels_last_with_the_outputs_and_gradients_of_the_usual_layout():
+    torch.manual_seed(0)
+    fast = NatureCNN((1, 64, 64), 8)
+    plain = NatureCNN((1, 64, 64), 8)
+    plain.load_state_dict(fast.state_dict())
+    plain.layers.to(memory_format=torch.contiguous_format)
+    plain.forward = lambda x: plain.layers(x)  # the NCHW reference
+    assert all(p.is_contiguous(memory_format=torch.channels_last) for p in fast.parameters() if p.dim() == 4)
+    assert not all(p.is_contiguous() for p in fast.parameters() if p.dim() == 4)
+    x = torch.rand(5, 1, 64, 64)
+    out_fast, out_plain = fast(x), plain(x)
+    torch.testing.assert_close(out_fast, out_plain, atol=1e-5, rtol=1e-5)
+    out_fast.square().sum().backward(), out_plain.square().sum().backward()
+    for a, b in zip(fast.parameters(), plain.parameters()):
+        torch.testing.assert_close(a.grad, b.grad, atol=1e-4, rtol=1e-4)
+    reloaded = NatureCNN((1, 64, 64), 8)
+    reloaded.load_state_dict(plain.state_dict())  # an NCHW checkpoint keeps the channels-last weights
+    assert reloaded.layers[0].weight.is_contiguous(memory_format=torch.channels_last)
+    torch.testing.assert_close(reloaded(x), out_plain, atol=1e-5, rtol=1e-5)

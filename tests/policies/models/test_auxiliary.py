@@ -98,6 +98,7 @@ def _model(aux):
         "rnn_hidden_dim": 16,
         "rnn_num_layers": 1,
     }
+    torch.manual_seed(0)  # the weights: the optimization tests below must not depend on the tests run before
     return DepthLSTMModel(env.get_observations(), groups, "actor", 2, aux=aux, **sizes), env
 
 
@@ -160,7 +161,7 @@ def test_stop_box_works_on_the_paper_head_and_moves_the_deterministic_action_int
     with torch.no_grad():
         model.actor_head.bias.fill_(0.8)  # the mean starts outside the +-0.1 box
     optimizer = torch.optim.Adam(model.parameters(), lr=1e-2)
-    for _ in range(60):
+    for _ in range(300):  # 60 (the old count) ended at 0.12-0.14 from some initial weights
         optimizer.zero_grad()
         model(padded, masks=masks, hidden_state=hidden, stochastic_output=True)
         model.get_output_log_prob(torch.zeros(4, 2, 2)).sum().mul(0.0).backward()  # only the aux loss is nonzero
