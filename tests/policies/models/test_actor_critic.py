@@ -198,7 +198,11 @@ def update_pass(model, obs, masks, hidden):
     means = model.output_mean
     values = SharedCritic(model)(obs, masks=masks, hidden_state=None)
     (means.square().sum() + values.square().sum()).backward()
-    return means.detach(), values.detach(), [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in model.parameters()]
+    return (
+        means.detach(),
+        values.detach(),
+        [torch.zeros_like(p) if p.grad is None else p.grad.clone() for p in model.parameters()],
+    )
 
 
 @pytest.mark.parametrize("aux", ["", "inverse_dynamics,cpca,stop_box"])
