@@ -74,13 +74,13 @@ def _check_gradients(optimizer: torch.optim.Optimizer, args: tuple, kwargs: dict
 class SharedEncoderPPO(PPO):
     """rsl-rl PPO over one actor-critic network: a ``DepthLSTMModel`` and its ``SharedCritic`` view.
 
-    What differs from rsl-rl: the critic is built from the actor (so the optimizer holds each
-    parameter once and clipping covers the whole network), the observation sets of actor and critic
-    must agree, the update's recurrent minibatches keep the rollout's order instead of padded
-trajectories (:class:`policies.train.storage.SequenceStorage`), the optimizer refuses steps on
-non-finite gradients, and DD-PPO's internals are
-    available (:data:`DDPPO_FIELDS`: unstandardized advantages, the value loss's 0.5, Adam's
-    epsilon; the "linear" learning-rate schedule through :meth:`decay_learning_rate`).
+        What differs from rsl-rl: the critic is built from the actor (so the optimizer holds each
+        parameter once and clipping covers the whole network), the observation sets of actor and critic
+        must agree, the update's recurrent minibatches keep the rollout's order instead of padded
+    trajectories (:class:`policies.train.storage.SequenceStorage`), the optimizer refuses steps on
+    non-finite gradients, and DD-PPO's internals are
+        available (:data:`DDPPO_FIELDS`: unstandardized advantages, the value loss's 0.5, Adam's
+        epsilon; the "linear" learning-rate schedule through :meth:`decay_learning_rate`).
     """
 
     @staticmethod
