@@ -14,7 +14,9 @@ the ratios hold on a shared, loaded machine.
 
 Figures
 -------
-- ``env_steps_per_s_{64,128,256}px``: NavEnv.step (+ resets) per CPU second.
+- ``env_steps_per_s_{64,128,256}px``: NavEnv.step (+ resets) per CPU second;
+  ``env_core_ms_per_step_{64,128,256}px``: the same as CPU milliseconds per step, resets included
+  (the figure ``bench/train_throughput.py``'s ``env_core_ms_per_step`` measures in the workers).
 - ``raycast_fps_{res}px``: ``DepthSensor.render`` alone at the poses the env visited (row a).
 - ``env_overhead_ms_{res}px``: env CPU time per step minus the bare render's, resets included;
   ``step_overhead_ms_{res}px``: the same without the resets (the non-render cost of a step);
@@ -47,7 +49,9 @@ Figures
   ``dynamic_step_motion_us_64px_wall`` (the physics); ``dynamic_challenge_camera_env_steps_per_s_64px``:
   with the challenge's 160 x 90 camera resized to 64 px (``camera="challenge"``).
 
-    python bench/env_throughput.py [--quick] [--only dynamic] [--steps N]
+    python bench/env_throughput.py [--quick] [--only dynamic|64px] [--steps N]
+
+``--only 64px``: only the 64 px rows of the first table (env, bare render, overhead, phases).
 """
 
 from __future__ import annotations
@@ -309,7 +313,9 @@ def dynamic_rows(base: NavEnvConfig, actions) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps")
-    parser.add_argument("--only", choices=("all", "dynamic"), default="all", help="all rows, or the dynamic row")
+    parser.add_argument(
+        "--only", choices=("all", "dynamic", "64px"), default="all", help="all rows, the dynamic row or the 64 px rows"
+    )
     parser.add_argument("--steps", type=int, help="steps per row (default 2000, --quick 500)")
     args = parser.parse_args()
     global PHASES
@@ -325,7 +331,7 @@ def main() -> None:
         if args.only == "dynamic":
             dynamic_rows(base, actions)
             return
-        for res in RESOLUTIONS:
+        for res in (64,) if args.only == "64px" else RESOLUTIONS:
             depth = DepthSensorSettings(width=res, height=res, num_threads=1)
             run = Runner(dataclasses.replace(base, depth=depth))
             sensor = DepthSensor(run.env.assets.scene, depth)
@@ -334,6 +340,7 @@ def main() -> None:
                 bare += timed_render(sensor, run.step(a))
             t = PHASES.figures()
             print(f"env_steps_per_s_{res}px: {run.rate:.0f}")
+            print(f"env_core_ms_per_step_{res}px: {1e3 / run.rate:.3f}")
             print(f"raycast_fps_{res}px: {steps / bare:.0f}")
             print(f"env_overhead_ms_{res}px: {((run.step_cpu + run.reset_cpu) - bare) / steps * 1e3:.3f}")
             print(f"step_overhead_ms_{res}px: {(run.step_cpu - bare) / steps * 1e3:.3f}")
@@ -344,6 +351,8 @@ def main() -> None:
             if res == 128:
                 print(f"ratio_vs_raycast_128: {run.rate / (steps / bare):.2f}")
             run.env.close()
+        if args.only == "64px":
+            return
 
         for pedestrians in (0, 6):  # the non-render cost of a step, measured with a constant depth frame
             depth = DepthSensorSettings(width=128, height=128, num_threads=1)

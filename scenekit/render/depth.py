@@ -28,8 +28,10 @@ float32 (H, W). This is Habitat's depth sensor with ``normalize_depth=True``.
 Speed
 -----
 The ray directions in the camera frame are computed once; a frame costs one 3x3
-rotation of them, one ``cast_rays`` call (all frames of a batch in one call), one clip
-and the actor kernels (:mod:`scenekit.render.actors`).
+rotation of them (of one image row for a level camera, whose rows share their
+horizontal directions: ``DepthSensor._fill_rays``), one ``cast_rays`` call (all frames
+of a batch in one call), one clip and scale in place and the actor kernels
+(:mod:`scenekit.render.actors`). The open3d cast is most of a frame's time.
 
 Threads
 -------
@@ -337,6 +339,13 @@ class DepthSensor:
         self._rays = np.empty((0, h * w, 6), np.float32)  # ray buffer, grown to the largest batch
         self._pitch = math.radians(settings.pitch_deg)
         self._level = settings.pitch_deg == 0.0 and settings.level_fast_path
+        # a level camera's ray directions: z component y_i whatever the yaw (_fill_rays)
+        self._level_rays = settings.pitch_deg == 0.0
+        self._y_column = self._cam_dirs[:, 1].reshape(h, w)[:, :1].copy()  # (H, 1) float32 y_i
+        # (high - low) / (high - low) can round above 1 in float32: then the normalized image is capped
+        low, high = np.float32(settings.min_depth), np.float32(settings.max_depth)
+        self._depth_scale = np.float32(1.0 / (settings.max_depth - settings.min_depth))
+        self._cap = bool((high - low) * self._depth_scale > np.float32(1.0))
 
     def __repr__(self) -> str:
         s = self.settings
@@ -352,8 +361,8 @@ class DepthSensor:
 
         position : (3,) (x, y, z_floor) meters; yaw : radians about +z.
         """
-        position, yaw = self._check_pose(position, yaw)
-        return self._pose(position, yaw)
+        x, y, z, yaw = self._check_pose(position, yaw)
+        return self._pose((x, y, z), yaw)
 
     def render(self, position, yaw: float, actors: ActorSet | None = None) -> np.ndarray:
         """Normalized depth image of one agent pose.
@@ -371,15 +380,15 @@ class DepthSensor:
         -------
         (height, width) float32 in [0, 1]: 0 = min_depth, 1 = max_depth or no hit.
         """
-        position, yaw = self._check_pose(position, yaw)
+        frames = [self._check_pose(position, yaw)]
         actors = self._check_actors(actors, "actors")
-        return self._normalize(self._render(position[None], np.array([yaw]), [actors]))[0]
+        return self._normalize(self._render(frames, [actors]))[0]
 
     def render_meters(self, position, yaw: float, actors: ActorSet | None = None) -> np.ndarray:
         """Like :meth:`render` but unclipped z-depth in meters, float32 (H, W); inf = no hit."""
-        position, yaw = self._check_pose(position, yaw)
+        frames = [self._check_pose(position, yaw)]
         actors = self._check_actors(actors, "actors")
-        return self._render(position[None], np.array([yaw]), [actors], cull_depth=math.inf)[0]
+        return self._render(frames, [actors], cull_depth=math.inf)[0]
 
     def render_batch(self, positions, yaws, actors=None) -> np.ndarray:
         """Normalized depth images of B agent poses, all rays in one ``cast_rays`` call.
@@ -411,18 +420,25 @@ class DepthSensor:
             raise DepthSensorError(
                 f"actors must be None, an ActorSet or a sequence of them, got {type(actors).__name__}"
             )
-        return self._normalize(self._render(positions, yaws, per_frame))
+        frames = [(x, y, z, yaw) for (x, y, z), yaw in zip(positions.tolist(), yaws.tolist())]
+        return self._normalize(self._render(frames, per_frame))
 
     # ------------------------------------------------------------------ internals
-    def _check_pose(self, position, yaw):
-        position = checked_array(position, "position", (3,))
+    def _check_pose(self, position, yaw) -> tuple[float, float, float, float]:
+        """``(x, y, z_floor, yaw)`` as floats (meters, radians) from a checked agent pose."""
+        if type(position) is np.ndarray and position.dtype == np.float64 and position.shape == (3,):
+            x, y, z = position.tolist()  # an env's own pose: only finiteness is left to check
+            if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+                checked_array(position, "position", (3,))  # raises, with its message
+        else:
+            x, y, z = checked_array(position, "position", (3,)).tolist()
         try:
             yaw = float(yaw)
         except (TypeError, ValueError):
             raise DepthSensorError(f"yaw must be a number (radians), got {yaw!r}") from None
         if not math.isfinite(yaw):
             raise DepthSensorError(f"yaw must be finite, got {yaw}")
-        return position, yaw
+        return x, y, z, yaw
 
     @staticmethod
     def _check_actors(actors, label):
@@ -441,21 +457,21 @@ class DepthSensor:
             up=np.array([-cy * sp, -sy * sp, cp]),
         )
 
-    def _render(self, positions, yaws, actors, cull_depth: float | None = None) -> np.ndarray:
+    def _render(self, frames, actors, cull_depth: float | None = None) -> np.ndarray:
         """(B, H, W) float32 z-depth, meters, inf = no hit.
 
-        Actors wholly beyond ``cull_depth`` (default ``max_depth``: they cannot change the
-        clipped image) may be skipped by the general path.
+        ``frames``: B checked poses ``(x, y, z_floor, yaw)`` (floats: meters, radians); ``actors``:
+        B entries (ActorSet or None). Actors wholly beyond ``cull_depth`` (default ``max_depth``:
+        they cannot change the clipped image) may be skipped by the general path.
         """
         cull_depth = self.settings.max_depth if cull_depth is None else cull_depth
-        count = len(positions)
+        count = len(frames)
         h, w = self.settings.height, self.settings.width
         if count == 0:
             return np.empty((0, h, w), np.float32)
         if len(self._rays) < count:
             self._rays = np.empty((count, h * w, 6), np.float32)
         rays = self._rays[:count]
-        poses = [self._pose(p, y) for p, y in zip(positions, yaws)]
         # The actors are drawn into their own frames *before* the cast and merged after it:
         # the kernels are many small numpy calls, ~2.5x slower right after a cast has
         # flushed the caches than after the caller's own (crowd, task) numpy work.
@@ -463,7 +479,8 @@ class DepthSensor:
         for b, frame_actors in enumerate(actors):
             if frame_actors is None or len(frame_actors) == 0:
                 continue
-            pose, frame = poses[b], np.full((h, w), np.inf, np.float32)
+            x, y, z, yaw = frames[b]
+            pose, frame = self._pose((x, y, z), yaw), np.full((h, w), np.inf, np.float32)
             if self._level:
                 composite_level(
                     frame,
@@ -489,11 +506,7 @@ class DepthSensor:
                     cull_depth,
                 )
             drawn[b] = frame
-        basis = np.array([(pose.right, pose.up, pose.forward) for pose in poses], np.float32)  # (B, 3, 3)
-        origins = np.array([pose.eye for pose in poses]) - self._offset  # (B, 3) float64
-        for axis in range(3):  # one strided fill per axis is ~3x faster than a (B, N, 3) broadcast
-            rays[:, :, axis] = origins[:, axis : axis + 1]
-        np.matmul(self._cam_dirs[None], basis, out=rays[:, :, 3:])
+        self._fill_rays(rays, frames)
         hits = self._raycaster.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.settings.num_threads)
         # open3d hands float32 back under its own dtype instance; numpy's ufunc.at takes its
         # fast path only for the canonical one (~17x slower otherwise): give callers that
@@ -502,11 +515,50 @@ class DepthSensor:
             np.minimum(depth[b], frame, out=depth[b])
         return depth
 
+    def _fill_rays(self, rays: np.ndarray, frames) -> None:
+        """Write the rays of ``frames`` into ``rays`` ((B, H * W, 6) float32, row-major pixels).
+
+        Each ray: origin = the eye (:meth:`_pose`) minus the scene offset, meters, rounded to
+        float32; direction = ``(x_j, y_i, 1) @ (right, up, forward)``, the camera axes in the world
+        frame rounded to float32 and multiplied by ``np.matmul``. A level camera (pitch 0) has
+        ``up = +z`` and a horizontal right and forward, so a ray's direction z component is exactly
+        y_i and its x, y components depend on the column alone: one image row of the product
+        (the same float32 values) is written to every row, then the z column (~4x cheaper than
+        the full product, which it costs with a tilted camera).
+        """
+        count = len(frames)
+        h, w = self.settings.height, self.settings.width
+        cp, sp, lift = math.cos(self._pitch), math.sin(self._pitch), self.settings.sensor_height
+        bases, eyes = [], []
+        for x, y, z, yaw in frames:  # the axes and eye of _pose, without its arrays
+            cy, sy = math.cos(yaw), math.sin(yaw)
+            bases.append(((sy, -cy, 0.0), (-cy * sp, -sy * sp, cp), (cy * cp, sy * cp, sp)))
+            eyes.append((x, y, z + lift))
+        basis = np.array(bases, np.float32)  # (B, 3, 3): rows right, up, forward
+        origins = np.array(eyes) - self._offset  # (B, 3) float64, meters
+        if self._level_rays:
+            row = np.empty((count, w, 6), np.float32)  # image row 0's rays
+            np.matmul(self._cam_dirs[None, :w], basis, out=row[:, :, 3:])
+            row[:, :, :3] = origins.astype(np.float32)[:, None, :]
+            rays.reshape(count, h, w * 6)[:] = row.reshape(count, 1, w * 6)
+            rays.reshape(count, h, w, 6)[:, :, :, 5] = self._y_column
+        else:
+            for axis in range(3):  # one strided fill per axis is ~3x faster than a (B, N, 3) broadcast
+                rays[:, :, axis] = origins[:, axis : axis + 1]
+            np.matmul(self._cam_dirs[None], basis, out=rays[:, :, 3:])
+
     def _normalize(self, depth: np.ndarray) -> np.ndarray:
-        """Clip to [min_depth, max_depth] and map to [0, 1], in place (float32)."""
-        low, high = self.settings.min_depth, self.settings.max_depth
-        np.clip(depth, low, high, out=depth)
-        depth -= np.float32(low)
-        depth *= np.float32(1.0 / (high - low))
-        np.minimum(depth, 1.0, out=depth)  # float32 rounding of (high - low) / (high - low)
+        """Clip to [min_depth, max_depth] and map to [0, 1], in place (float32).
+
+        ``(clip(d) - min_depth) * float32(1 / (max_depth - min_depth))``, capped at 1 where that
+        product can round above 1 (``_cap``); the subtraction is skipped for ``min_depth`` 0
+        (``d - 0`` is ``d``), so the image is the same bit for bit.
+        """
+        low = self.settings.min_depth
+        depth.clip(low, self.settings.max_depth, out=depth)
+        if low:
+            depth -= np.float32(low)
+        depth *= self._depth_scale
+        if self._cap:
+            np.minimum(depth, 1.0, out=depth)  # float32 rounding of (high - low) / (high - low)
         return depth

@@ -514,6 +514,42 @@ def test_render_batch_equals_single_renders(room):
     np.testing.assert_array_equal(per_frame[2], batch[2])
 
 
+@pytest.mark.parametrize("size", [(64, 64), (33, 17), (5, 1)])
+def test_level_camera_rays_equal_the_full_product_bit_for_bit(size):
+    """A level camera writes one image row of directions and the z column; a pitch of 1e-300 deg
+    rounds to the same float32 camera basis but takes the full (right, up, forward) product."""
+    scene = Scene.from_arrays(*_clutter(), "clutter")
+    width, height = size
+    level = DepthSensor(scene, DepthSensorSettings(width=width, height=height, min_depth=0.3, max_depth=6.0))
+    full = DepthSensor(
+        scene, DepthSensorSettings(width=width, height=height, min_depth=0.3, max_depth=6.0, pitch_deg=1e-300)
+    )
+    rng = np.random.default_rng(3)
+    positions = np.column_stack([rng.uniform(-2.5, 2.5, (40, 2)), rng.uniform(0.0, 0.5, 40)])
+    yaws = np.concatenate([rng.uniform(-4.0, 4.0, 36), [0.0, math.pi / 2, -math.pi, 1e-12]])
+    frames = level.render_batch(positions, yaws)
+    assert frames.tobytes() == full.render_batch(positions, yaws).tobytes()
+    for k in range(0, 40, 13):
+        assert level.render(positions[k], yaws[k]).tobytes() == frames[k].tobytes()
+        assert (
+            level.render_meters(positions[k], yaws[k]).tobytes() == full.render_meters(positions[k], yaws[k]).tobytes()
+        )
+
+
+def _clutter():
+    """Vertices and faces of a 6 x 6 m room with 30 random boxes (walls, furniture at every height)."""
+    rng = np.random.default_rng(11)
+    room = trimesh.creation.box(extents=[6.0, 6.0, 2.5])
+    room.apply_translation([0.0, 0.0, 1.25])
+    parts = [room]
+    for _ in range(30):
+        block = trimesh.creation.box(extents=rng.uniform(0.1, 0.8, 3))
+        block.apply_translation([*rng.uniform(-2.8, 2.8, 2), rng.uniform(0.0, 2.2)])
+        parts.append(block)
+    mesh = trimesh.util.concatenate(parts)
+    return mesh.vertices, mesh.faces
+
+
 def test_empty_batch_gives_empty_stack(room):
     sensor = DepthSensor(room, DepthSensorSettings(width=8, height=6))
     assert sensor.render_batch(np.zeros((0, 3)), np.zeros(0)).shape == (0, 6, 8)
@@ -544,6 +580,8 @@ def test_bad_render_inputs_raise_expected_vs_got(room):
         sensor.render([0.0, 0.0], 0.0)
     with pytest.raises(DepthSensorError, match="position must be finite"):
         sensor.render([0.0, np.nan, 0.0], 0.0)
+    with pytest.raises(DepthSensorError, match="position must be finite"):
+        sensor.render(np.array([0.0, 0.0, np.inf]), 0.0)  # an env's own float64 pose
     with pytest.raises(DepthSensorError, match="yaw must be a number"):
         sensor.render([0.0, 0.0, 0.0], "north")
     with pytest.raises(DepthSensorError, match=r"positions must have shape \(n, 3\), got \(2, 2\)"):
