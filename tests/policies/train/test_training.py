@@ -437,6 +437,19 @@ def test_a_non_finite_observation_stops_training_naming_group_env_and_cause(tmp_
         train(NaNStateEnv(cfg.num_envs, SIZE, SIZE), cfg)
 
 
+@pytest.mark.parametrize("bad", [float("nan"), float("inf"), -float("inf")])
+def test_check_finite_names_every_bad_environment_and_passes_finite_sums_that_overflow(bad):
+    from policies.train.ppo import check_finite
+
+    frames = torch.rand(5, 1, 8, 8)
+    check_finite("depth", frames, "from step()")
+    huge = torch.full((4, 3), 3e38)  # finite entries whose float32 sum is inf: no error
+    check_finite("state", huge, "from step()")
+    frames[1, 0, 2, 3] = frames[4, 0, 0, 0] = bad
+    with pytest.raises(TrainingError, match=r"depth from step\(\) contains NaN or inf in environment\(s\) \[1, 4\]"):
+        check_finite("depth", frames, "from step()")
+
+
 def test_a_nan_loss_is_refused_before_the_optimizer_step(tmp_path):
     cfg = tiny_config(tmp_path)
     runner = build_runner(tiny_env(cfg), cfg)
