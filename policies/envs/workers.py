@@ -67,6 +67,8 @@ from scenekit.seeding import training_episode_seed
 ALIGNMENT = 64
 """Byte alignment of each array in the shared block."""
 
+_SUM = np.add.reduce  # ndarray.sum without its Python wrapper (the finiteness check of every observation)
+
 
 START_METHODS = ("forkserver", "spawn")
 """Worker start methods; no "fork": pybullet, open3d and the learner's torch threads do not survive it."""
@@ -153,6 +155,8 @@ class EnvSlice:
 
     def __init__(self, make_env: Callable, env_indices: Sequence[int], seed: int, worker: int) -> None:
         self.indices = list(env_indices)
+        if not self.indices or self.indices != list(range(self.indices[0], self.indices[0] + len(self.indices))):
+            raise ValueError(f"EnvSlice: env indices must be a non-empty contiguous range, got {self.indices}")
         self.seed = seed
         self.worker = worker
         self.episodes = [0] * len(self.indices)
@@ -160,13 +164,17 @@ class EnvSlice:
         self.spec: dict[str, tuple] = {}
         self.envs = []
         self._obs_arrays: list[tuple[str, np.ndarray]] = []
+        self._rows: list[dict[str, np.ndarray]] = []  # per slot: its row of each shared obs array
         try:
             for index in self.indices:
                 with self._running(index, "make_env"):
                     self.envs.append(make_env(index))
             self._pending = [self._reset(slot) for slot in range(len(self.indices))]
             self.spec = observation_spec(self._pending[0], self.indices[0])
-            self._expected = [(key, (shape, np.dtype(dtype))) for key, (shape, dtype) in self.spec.items()]
+            # (key, shape, dtype, floating): what _check compares every observation with
+            self._expected = [
+                (key, shape, np.dtype(dtype), np.dtype(dtype).kind == "f") for key, (shape, dtype) in self.spec.items()
+            ]
             for slot, obs in enumerate(self._pending):
                 self._check(slot, obs, "reset")
         except BaseException:
@@ -178,23 +186,33 @@ class EnvSlice:
         """Start writing into ``arrays`` (the shared views); writes the first observations."""
         self.arrays = arrays
         self._obs_arrays = [(key, arrays[f"obs/{key}"]) for key in self.spec]
+        self._rows = [{key: array[index] for key, array in self._obs_arrays} for index in self.indices]
         self._progress(-1)
         for slot, obs in enumerate(self._pending):
             self._store(slot, obs, "reset")
         self._pending = []
 
     def step(self) -> list[tuple[int, dict[str, float]]]:
-        """Step every env with its ``action`` row; auto-reset ended episodes. Returns their metrics."""
+        """Step every env with its ``action`` row; auto-reset ended episodes. Returns their metrics.
+
+        The slice's action rows and force-truncate flags are read once (one copy: the main process
+        writes the next ones only after this step's reply); each observation is checked and copied
+        to its row as its env steps, the float rows' finiteness checked for the whole slice at the
+        end (one sum per key), then rewards and flags written for the slice.
+        """
         arrays = self.arrays
-        action, force, progress = arrays["action"], arrays["force_truncate"], arrays["progress"]
-        rewards, terminations, truncations = arrays["reward"], arrays["terminated"], arrays["truncated"]
+        progress, worker = arrays["progress"], self.worker
+        first, last = self.indices[0], self.indices[-1] + 1  # a slice's envs are contiguous
+        actions = arrays["action"][first:last].copy()
+        forced = arrays["force_truncate"][first:last].tolist()
+        rewards, terminations, truncations = [], [], []
         ended: list[tuple[int, dict[str, float]]] = []
         for slot, (index, env) in enumerate(zip(self.indices, self.envs)):
-            progress[self.worker] = index
+            progress[worker] = index
             try:
-                obs, reward, terminated, truncated, info = env.step(action[index].copy())
+                obs, reward, terminated, truncated, info = env.step(actions[slot])
                 reward, terminated = float(reward), bool(terminated)
-                truncated = bool(truncated) or bool(force[index])
+                truncated = bool(truncated) or forced[slot]
                 if not math.isfinite(reward):
                     raise ValueError(f"step() returned a non-finite reward {reward}")
                 if terminated or truncated:
@@ -206,9 +224,15 @@ class EnvSlice:
             if terminated or truncated:
                 self.episodes[slot] += 1
                 obs = self._reset(slot)
-            self._store(slot, obs, "step")
-            rewards[index], terminations[index], truncations[index] = reward, terminated, truncated
-        progress[self.worker] = -1
+            self._store(slot, obs, "step", finite=False)
+            rewards.append(reward)
+            terminations.append(terminated)
+            truncations.append(truncated)
+        self._check_rows_finite("step")
+        arrays["reward"][first:last] = rewards
+        arrays["terminated"][first:last] = terminations
+        arrays["truncated"][first:last] = truncations
+        progress[worker] = -1
         return ended
 
     def reset(self) -> None:
@@ -261,7 +285,7 @@ class EnvSlice:
                 getattr(env, "close", lambda: None)()
             except Exception:  # noqa: BLE001 - best effort at shutdown
                 pass
-        self.arrays = {}
+        self.arrays, self._obs_arrays, self._rows = {}, [], []  # no view of the shared block left
 
     # ----- helpers -----
     def _reset(self, slot: int) -> Mapping:
@@ -272,8 +296,9 @@ class EnvSlice:
                 raise TypeError(f"reset() returned {type(result).__name__}, expected (obs, info)")
             return result[0]
 
-    def _check(self, slot: int, obs: Mapping, where: str) -> None:
-        """Raise :class:`EnvFailure` unless ``obs`` has the keys, shapes and dtypes of ``spec``, all finite."""
+    def _check(self, slot: int, obs: Mapping, where: str, finite: bool = True) -> None:
+        """Raise :class:`EnvFailure` unless ``obs`` has the keys, shapes and dtypes of ``spec``, all finite
+        (``finite=False``: the caller checks the values, :meth:`_check_rows_finite`)."""
         index = self.indices[slot]
         if type(obs) is not dict and not isinstance(obs, Mapping) or obs.keys() != self.spec.keys():
             keys = sorted(obs) if isinstance(obs, Mapping) else type(obs).__name__
@@ -282,7 +307,7 @@ class EnvSlice:
                 f"env {index}: {where}() returned observation keys {keys}, "
                 f"expected {sorted(self.spec)} (those of env {self.indices[0]}'s first reset)",
             )
-        for key, (shape, dtype) in self._expected:
+        for key, shape, dtype, floating in self._expected:
             value = obs[key]
             if type(value) is not np.ndarray or value.shape != shape or value.dtype != dtype:
                 got = (np.shape(value), np.asarray(value).dtype.str)
@@ -291,19 +316,34 @@ class EnvSlice:
                     f"env {index}: {where}() returned obs[{key!r}] of shape/dtype {got}, expected {self.spec[key]}",
                 )
             # the sum is finite when every value is (one pass, no temporary); else check exactly
-            if dtype.kind == "f" and not math.isfinite(value.sum()) and not np.isfinite(value).all():
-                raise EnvFailure(
-                    index,
-                    f"env {index}: {where}() returned non-finite values in obs[{key!r}] "
-                    f"(episode {self.episodes[slot]})",
-                )
+            if finite and floating and not math.isfinite(_SUM(value, axis=None)) and not np.isfinite(value).all():
+                raise self._not_finite(slot, key, where)
 
-    def _store(self, slot: int, obs: Mapping, where: str) -> None:
-        """Check ``obs`` and write it into its row of the shared arrays."""
-        self._check(slot, obs, where)
+    def _check_rows_finite(self, where: str) -> None:
+        """Raise :class:`EnvFailure` for the first env of the slice whose shared float observation rows hold
+        a NaN or an infinity (one sum per key over the slice's rows; exact checks only where one is not finite)."""
+        first, last = self.indices[0], self.indices[-1] + 1
+        for key, _, _, floating in self._expected:
+            if not floating:
+                continue
+            rows = self.arrays[f"obs/{key}"][first:last]
+            sums = _SUM(rows.reshape(len(rows), -1), axis=1)
+            if not np.isfinite(sums).all():
+                for slot in np.flatnonzero(~np.isfinite(sums)).tolist():
+                    if not np.isfinite(rows[slot]).all():
+                        raise self._not_finite(slot, key, where)
+
+    def _not_finite(self, slot: int, key: str, where: str) -> EnvFailure:
         index = self.indices[slot]
-        for key, array in self._obs_arrays:
-            array[index] = obs[key]
+        return EnvFailure(
+            index, f"env {index}: {where}() returned non-finite values in obs[{key!r}] (episode {self.episodes[slot]})"
+        )
+
+    def _store(self, slot: int, obs: Mapping, where: str, finite: bool = True) -> None:
+        """Check ``obs`` (its values too unless ``finite=False``) and write it into its row of the shared arrays."""
+        self._check(slot, obs, where, finite)
+        for key, row in self._rows[slot].items():
+            row[...] = obs[key]
 
     def _progress(self, index: int) -> None:
         if self.arrays:

@@ -68,6 +68,8 @@ class DummyEnv:
         obs = self._obs()
         if self.failure == "nan" and self.index == self.fail_env and self.total_steps == self.fail_step:
             obs["state"][0] = np.nan
+        if self.failure == "huge" and self.index == self.fail_env:
+            obs["depth"][:] = 3e38  # finite, but its sum overflows to inf
         return obs, 10.0 * self.t + self.index + float(action[0]), terminated, truncated, info
 
     def set_pedestrian_count(self, count):
@@ -308,10 +310,17 @@ def test_an_env_that_cannot_be_built_fails_the_constructor_naming_it(num_workers
     assert error.value.env_index == 1
 
 
-def test_a_non_finite_observation_raises_naming_env_and_key():
-    with VecNavEnv(DummyFactory("nan", fail_env=1, fail_step=1), num_envs=2, num_workers=2) as env:
+@pytest.mark.parametrize("num_envs,num_workers", [(2, 2), (3, 1), (3, 0)])
+def test_a_non_finite_observation_raises_naming_env_and_key(num_envs, num_workers):
+    with VecNavEnv(DummyFactory("nan", fail_env=1, fail_step=1), num_envs=num_envs, num_workers=num_workers) as env:
         with pytest.raises(EnvWorkerError, match=r"env 1: step\(\) returned non-finite values in obs\['state'\]"):
-            env.step(torch.zeros(2, 2))
+            env.step(torch.zeros(num_envs, 2))
+
+
+def test_a_finite_observation_whose_sum_overflows_is_accepted():
+    with VecNavEnv(DummyFactory("huge", fail_env=1), num_envs=3, num_workers=0) as env:
+        obs, *_ = env.step(torch.zeros(3, 2))
+        assert torch.all(obs["depth"][1] == 3e38) and torch.all(obs["depth"][0] < 1)
 
 
 @pytest.mark.parametrize("num_workers", [1, 2])
