@@ -67,7 +67,9 @@ def check_observations(obs: TensorDict, where: str) -> None:
 def _check_gradients(optimizer: torch.optim.Optimizer, args: tuple, kwargs: dict) -> None:
     """Optimizer pre-step hook: refuse a step on non-finite gradients (weights stay as they were)."""
     grads = [p.grad for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
-    if grads and not torch.stack([torch.isfinite(g).all() for g in grads]).all():
+    if not grads or torch.isfinite(torch.stack([g.sum() for g in grads]).sum()):  # one read per gradient, no masks
+        return
+    if not torch.stack([torch.isfinite(g).all() for g in grads]).all():  # (a finite sum may overflow)
         raise TrainingError(
             "the PPO loss or its gradient is NaN or inf, so the update was refused; likely causes: "
             "learning rate too high, returns far beyond the value scale (reward too large), or a "

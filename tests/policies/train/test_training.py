@@ -450,6 +450,19 @@ def test_check_finite_names_every_bad_environment_and_passes_finite_sums_that_ov
         check_finite("depth", frames, "from step()")
 
 
+def test_the_gradient_check_refuses_a_non_finite_gradient_and_passes_finite_ones_whose_sum_overflows():
+    from policies.train.ppo import _check_gradients
+
+    weights = [torch.nn.Parameter(torch.zeros(4, 3)), torch.nn.Parameter(torch.zeros(2))]
+    optimizer = torch.optim.SGD(weights, lr=0.1)
+    optimizer.register_step_pre_hook(_check_gradients)
+    weights[0].grad, weights[1].grad = torch.full((4, 3), 3e38), torch.zeros(2)  # finite, their sum is inf
+    optimizer.step()
+    weights[1].grad = torch.tensor([0.0, float("nan")])
+    with pytest.raises(TrainingError, match="the PPO loss or its gradient is NaN or inf, so the update was refused"):
+        optimizer.step()
+
+
 def test_a_nan_loss_is_refused_before_the_optimizer_step(tmp_path):
     cfg = tiny_config(tmp_path)
     runner = build_runner(tiny_env(cfg), cfg)
