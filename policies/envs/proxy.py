@@ -28,6 +28,9 @@ flat world of static boxes built once (:func:`build_collision_proxy`, cached by 
    equal runs of consecutive rows; each rectangle becomes one tall static box body (a few hundred
    for an apartment); a query asks the broadphase for the boxes near the agent
    (``getOverlappingObjects``), then ``getClosestPoints`` for each.
+
+:func:`box_clearance` bounds from below the distance from each grid cell to the rectangles, so
+that the world skips the pybullet query where no box can touch the agent (most of its moves).
 """
 
 from __future__ import annotations
@@ -50,6 +53,7 @@ __all__ = [
     "island_reach",
     "blocked_cells",
     "merge_rectangles",
+    "box_clearance",
 ]
 
 
@@ -290,3 +294,27 @@ def merge_rectangles(blocked) -> np.ndarray:
     first = np.flatnonzero(new)
     last = np.append(first[1:], len(rows)) - 1
     return np.stack([starts[first], rows[first], ends[first], rows[last] + 1], axis=1).astype(np.int64)
+
+
+def box_clearance(proxy: CollisionProxy) -> np.ndarray:
+    """(h, w) float64, meters: a lower bound of the distance from any point of each local grid cell
+    (``proxy.origin``, ``proxy.cell_size``, ``[j, i]`` as ``island_mask``) to the nearest blocked rectangle.
+
+    The rectangles are rasterized conservatively (every cell they overlap), and the bound is the distance
+    between cell centers to the nearest such cell minus one cell diagonal (half for the point's
+    cell, half for the rectangle's). 0 in and next to rectangles; the grid's size when there is none.
+    """
+    h, w = proxy.island_mask.shape
+    cs, (x0, y0) = proxy.cell_size, proxy.origin
+    touched = np.zeros((h, w), dtype=bool)
+    rect = proxy.rectangles
+    if len(rect) == 0:
+        return np.full((h, w), float(max(h, w)) * cs)
+    i0 = np.clip(np.floor((rect[:, 0] - x0) / cs).astype(np.int64) - 1, 0, w - 1)
+    j0 = np.clip(np.floor((rect[:, 1] - y0) / cs).astype(np.int64) - 1, 0, h - 1)
+    i1 = np.clip(np.ceil((rect[:, 2] - x0) / cs).astype(np.int64) + 1, 0, w)
+    j1 = np.clip(np.ceil((rect[:, 3] - y0) / cs).astype(np.int64) + 1, 0, h)
+    for a, b, c, d in zip(i0.tolist(), j0.tolist(), i1.tolist(), j1.tolist()):  # one slice a rectangle
+        touched[b:d, a:c] = True
+    centers = ndimage.distance_transform_edt(~touched, sampling=cs)
+    return np.maximum(centers - math.sqrt(2.0) * cs, 0.0)

@@ -24,6 +24,10 @@ Kinematic, like Habitat's default "slide along the navmesh" agent, but against t
 - ``collided`` (the reward's I_col) is set when the final position differs from ``start + delta``
   by more than ``collision_tolerance`` (1e-5 m, Habitat's test on the filtered end position).
 
+Where :func:`~policies.envs.proxy.box_clearance` puts every box farther than the agent's radius +
+``CLEARANCE_MARGIN`` (5 cm), a position is free without a pybullet query (the query could only
+find no contact there): most moves cost no pybullet call.
+
 So the agent's center never leaves the island and its body never penetrates a proxy box (beyond
 ``skin``), except when an episode starts inside one (a start at the very edge of the island can
 overlap the boxes by up to one fine cell): :meth:`World.place` pushes it out when that stays on the
@@ -40,13 +44,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from policies.envs.proxy import (
-    CollisionProxy,
-)
+from policies.envs.proxy import CollisionProxy, box_clearance
 from scenekit.robot import LOCOBOT
 from scenekit.settings import check_int, check_real
 
 __all__ = ["World", "WorldError", "WorldSettings", "disconnect_client", "proxy_boxes", "pybullet_client"]
+
+#: Meters beyond the agent's radius that a proxy box must at least be away (``box_clearance``) for a
+#: position to count as free without asking pybullet: its contact distances are exact to far less.
+CLEARANCE_MARGIN = 0.05
 
 
 def disconnect_client(owner) -> None:
@@ -210,9 +216,12 @@ class World:
         self.agent = self._client.createMultiBody(
             baseMass=0.0, baseCollisionShapeIndex=shape, basePosition=[0.0, 0.0, self._z]
         )
-        self._bodies: OrderedDict = OrderedDict()  # id(proxy) -> (proxy, frozenset of its box bodies)
+        # id(proxy) -> (proxy, frozenset of its box bodies, (h, w) bool: cells no box can reach the agent in)
+        self._bodies: OrderedDict = OrderedDict()
         self.proxy: CollisionProxy | None = None
         self._static: frozenset = frozenset()
+        self._free = np.zeros((0, 0), dtype=bool)
+        self._grid = (0.0, 0.0, 1.0, 0, 0)  # the proxy grid: x0, y0 (m), cell size (m), h, w
 
     # ----------------------------------------------------------------- setup
     def use(self, proxy: CollisionProxy) -> None:
@@ -222,13 +231,15 @@ class World:
         key = id(proxy)
         entry = self._bodies.get(key)
         if entry is None:
-            entry = self._bodies[key] = (proxy, self._build_bodies(proxy))
+            free = box_clearance(proxy) > self.agent_radius + CLEARANCE_MARGIN  # (h, w) bool
+            entry = self._bodies[key] = (proxy, self._build_bodies(proxy), free)
             while len(self._bodies) > self.settings.cache_size:
-                _, (_, bodies) = self._bodies.popitem(last=False)
+                _, (_, bodies, _) = self._bodies.popitem(last=False)
                 for body in bodies:
                     self._client.removeBody(body)
         self._bodies.move_to_end(key)
-        self.proxy, self._static = proxy, entry[1]
+        self.proxy, self._static, self._free = proxy, entry[1], entry[2]
+        self._grid = (float(proxy.origin[0]), float(proxy.origin[1]), float(proxy.cell_size), *self._free.shape)
 
     def _build_bodies(self, proxy: CollisionProxy) -> frozenset:
         return frozenset(proxy_boxes(self._client, proxy, self.agent_height))
@@ -271,9 +282,11 @@ class World:
         tx, ty = x0 + dx, y0 + dy
         px, py, free = self._depenetrate(tx, ty)
         on_island = self.proxy.on_island
-        if free and not on_island(px, py):  # a notch of the island's cell staircase: slide along its edge
+        valid = free and on_island(px, py)
+        if free and not valid:  # a notch of the island's cell staircase: slide along its edge
             px, py, free = self._depenetrate(*self.proxy.project(px, py))
-        if not (free and on_island(px, py)):
+            valid = free and on_island(px, py)
+        if not valid:
             px, py = x0, y0
             best = 0.0
             for cx, cy in ((x0 + dx, y0), (x0, y0 + dy)):
@@ -290,6 +303,12 @@ class World:
     def _require(self) -> None:
         if self.proxy is None:
             raise WorldError("World: no collision proxy in use; call use(proxy) first")
+
+    def _clear(self, x: float, y: float) -> bool:
+        """The agent at (x, y) (meters) is farther than ``CLEARANCE_MARGIN`` from every proxy box."""
+        x0, y0, cs, h, w = self._grid
+        i, j = math.floor((x - x0) / cs), math.floor((y - y0) / cs)
+        return 0 <= i < w and 0 <= j < h and bool(self._free[j, i])
 
     def _query(self, x: float, y: float, distance: float) -> list:
         """Closest points (pybullet tuples) between the agent at (x, y) and the proxy boxes nearer than ``distance``."""
@@ -308,6 +327,8 @@ class World:
 
     def _depenetrate(self, x: float, y: float) -> tuple[float, float, bool]:
         """Push (x, y) out of the boxes, deepest contact first; returns x, y and whether it ended free."""
+        if self._clear(x, y):
+            return x, y, True  # no box within reach: the query would find no contact
         skin, last = self.settings.skin, self.settings.max_iterations
         for iteration in range(last + 1):
             contacts = self._query(x, y, 0.0)

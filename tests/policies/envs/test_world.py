@@ -11,12 +11,13 @@ import trimesh
 from policies.envs.proxy import (
     CollisionProxy,
     CollisionProxyError,
+    box_clearance,
     build_collision_proxy,
     island_floor,
     merge_rectangles,
     obstacle_cells,
 )
-from policies.envs.world import World, WorldError, WorldSettings
+from policies.envs.world import CLEARANCE_MARGIN, World, WorldError, WorldSettings
 from scenekit.navmesh import build_navmesh
 from scenekit.scene import Scene
 from tests.meshes import room_boxes as room
@@ -234,6 +235,41 @@ def test_thousands_of_random_moves_never_penetrate_or_leave_the_island(furnished
         assert world.clearance(xy) >= -1e-6
         assert min(circle_box_distance(xy, b) for b in obstacles) >= R - 1e-3  # the real geometry
     assert hits > 30  # the walk did press against things
+
+
+def test_box_clearance_is_a_lower_bound_of_the_distance_to_every_box(furnished):
+    """Where the world skips pybullet (its clear cells), pybullet finds the agent's body at least
+    CLEARANCE_MARGIN away from every box; wherever the bound is positive, at least the bound minus R."""
+    _, _, proxy, world = furnished
+    bound = box_clearance(proxy)
+    h, w = bound.shape
+    assert bound.shape == proxy.island_mask.shape and bound.min() == 0.0 and bound.max() > R + CLEARANCE_MARGIN
+    rng = np.random.default_rng(5)
+    points = proxy.origin + rng.uniform(0.0, 1.0, (3000, 2)) * [w * proxy.cell_size, h * proxy.cell_size]
+    skipped = 0
+    for x, y in points:
+        i, j = math.floor((x - proxy.origin[0]) / proxy.cell_size), math.floor((y - proxy.origin[1]) / proxy.cell_size)
+        body = world.clearance((x, y), search=2.0)  # pybullet: signed distance of the body to the nearest box
+        if bound[j, i] > 0:  # the center is outside every box: the body is its distance minus R away
+            assert body >= min(bound[j, i] - R, 2.0) - 1e-6
+        if world._clear(x, y):
+            skipped += 1
+            assert body > CLEARANCE_MARGIN and world._query(x, y, 0.0) == []
+    assert 300 < skipped < 3000  # the room has both: open floor and the walls' surroundings
+
+
+def test_a_proxy_without_boxes_is_clear_everywhere():
+    proxy = CollisionProxy(
+        "open",
+        0,
+        np.zeros(2),
+        0.05,
+        np.ones((4, 6), bool),
+        np.zeros((4, 6)),
+        np.zeros((2, 4, 6), np.int32),
+        np.zeros((0, 4)),
+    )
+    assert np.all(box_clearance(proxy) >= 0.3)
 
 
 def test_the_agent_cannot_drive_off_a_platform_edge():
