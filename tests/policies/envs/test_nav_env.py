@@ -4,6 +4,7 @@ episode ends, determinism, egomotion, pedestrians, episode sources, scene switch
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import pickle
 
@@ -13,7 +14,7 @@ import pytest
 from policies.envs import NavEnv, NavEnvConfig, NavEnvError
 from scenekit.episodes import EpisodeError, EpisodeSettings, PointNavEpisode, generate_episodes, save_episodes
 from scenekit.navmesh import NavMeshSettings
-from scenekit.render.depth import DepthSensorSettings
+from scenekit.render.depth import DepthSensor, DepthSensorSettings
 from scenekit.robot import RobotSpec
 from tests.meshes import room_boxes as room
 from tests.meshes import write_boxes
@@ -206,6 +207,52 @@ def test_the_same_seed_replays_the_same_episode_bit_for_bit(scenes):
     other = NavEnv(cfg)
     _, info = other.reset(seed=43)
     assert not np.array_equal(info["pedestrian_positions"], c0[0])
+
+
+#: sha256 of rollout_record's 150 steps on the room, recorded before issue 18's env-step work (the depth
+#: sensor's ray fill, the world's clearance skip, the workers' transfer): the same seed must keep giving
+#: these rewards, flags, poses, states and pedestrians bit for bit. Re-record only for a deliberate change.
+ROLLOUT_DIGESTS = {
+    "pointnav": "0c0cd64a2c3e14240bc0c05ee28843de6c4e0b00681324e5b57247b359a8b026",
+    "socialnav": "918d863c7cf23ab37adc46976d076b13f8ca0260300c63b4cdc6d26b801c8b42",
+}
+
+
+def rollout_record(env, steps: int = 150, reference=None) -> str:
+    """Hex sha256 of a fixed-seed rollout of ``env`` (random actions, auto-resets with seeds 0, 1, ...): per
+    step the reward, flags, termination, position, yaw, state observation and pedestrians (not the depth:
+    its last bits are open3d's CPU's). ``reference``: a DepthSensor each depth frame must equal exactly."""
+    digest = hashlib.sha256()
+    actions = np.random.default_rng(7).uniform((-0.3, -1.0), (1.0, 1.0), (steps, 2))  # mostly forward: into walls
+    episode = 0
+    obs, info = env.reset(seed=episode)
+    for k in range(steps + 1):
+        digest.update(obs["state"].tobytes() + info["position"].tobytes() + repr(float(info["yaw"])).encode())
+        if "pedestrian_positions" in info:
+            digest.update(info["pedestrian_positions"].tobytes())
+        if reference is not None:
+            assert obs["depth"][0].tobytes() == reference.render(info["position"], info["yaw"]).tobytes()
+        if k == steps:
+            break
+        obs, reward, terminated, truncated, info = env.step(actions[k])
+        digest.update(repr((float(reward), terminated, truncated, info.get("termination"))).encode())
+        if terminated or truncated:
+            episode += 1
+            obs, info = env.reset(seed=episode)
+    return digest.hexdigest()
+
+
+@pytest.mark.parametrize("task", ["pointnav", "socialnav"])
+def test_a_fixed_seed_rollout_replays_its_recorded_digest(scenes, task):
+    env = NavEnv(config(scenes, ("room",), task=task))
+    try:
+        # the env's level camera fills one image row of rays; a pitch of 1e-300 deg (the same float32 camera
+        # basis) takes the full (right, up, forward) product: the frames must be the same bit for bit
+        tilted = dataclasses.replace(DEPTH, pitch_deg=1e-300)
+        reference = DepthSensor(env.source.assets("room").scene, tilted) if task == "pointnav" else None
+        assert rollout_record(env, reference=reference) == ROLLOUT_DIGESTS[task]
+    finally:
+        env.close()
 
 
 def test_the_egomotion_goal_matches_the_true_relative_goal(scenes):
