@@ -529,20 +529,21 @@ class DepthSensor:
         count = len(frames)
         h, w = self.settings.height, self.settings.width
         cp, sp, lift = math.cos(self._pitch), math.sin(self._pitch), self.settings.sensor_height
-        bases, eyes = [], []
+        ox, oy, oz = self._offset.tolist()
+        bases, origins = [], []
         for x, y, z, yaw in frames:  # the axes and eye of _pose, without its arrays
             cy, sy = math.cos(yaw), math.sin(yaw)
             bases.append(((sy, -cy, 0.0), (-cy * sp, -sy * sp, cp), (cy * cp, sy * cp, sp)))
-            eyes.append((x, y, z + lift))
+            origins.append((x - ox, y - oy, z + lift - oz))  # float64, meters
         basis = np.array(bases, np.float32)  # (B, 3, 3): rows right, up, forward
-        origins = np.array(eyes) - self._offset  # (B, 3) float64, meters
         if self._level_rays:
             row = np.empty((count, w, 6), np.float32)  # image row 0's rays
             np.matmul(self._cam_dirs[None, :w], basis, out=row[:, :, 3:])
-            row[:, :, :3] = origins.astype(np.float32)[:, None, :]
+            row[:, :, :3] = np.array(origins, np.float32)[:, None, :]
             rays.reshape(count, h, w * 6)[:] = row.reshape(count, 1, w * 6)
             rays.reshape(count, h, w, 6)[:, :, :, 5] = self._y_column
         else:
+            origins = np.array(origins)  # (B, 3) float64
             for axis in range(3):  # one strided fill per axis is ~3x faster than a (B, N, 3) broadcast
                 rays[:, :, axis] = origins[:, axis : axis + 1]
             np.matmul(self._cam_dirs[None], basis, out=rays[:, :, 3:])
