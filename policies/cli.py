@@ -130,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--device", help="cpu, cuda or cuda:N (default cpu)")
     p.add_argument(
-        "--precision", help="encoder arithmetic: fp32 (default), bf16, or auto (bf16 where the device has it natively)"
+        "--precision", help="network arithmetic: fp32 (default), bf16, or auto (bf16 where the device has it natively)"
     )
     p.add_argument(
         "--aux",

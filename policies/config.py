@@ -264,9 +264,11 @@ class ModelConfig:
     aux_coef : weight of each auxiliary loss in the PPO loss, > 0 (both presets 0.1).
     aux_stop_radius : goal distance (m, > 0) under which the "stop" and "stop_box" tasks' target is "stop"; default
         0.2, the paper's success radius (a smaller one puts the learned boundary's soft edge inside it).
-    precision : encoder arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
-        "bf16" / "auto" (bf16 where the device has it natively) run the encoder under autocast
-        (``bench/train_throughput.py`` measures the gain on a machine).
+    precision : the network's arithmetic, one of :data:`PRECISIONS`; default "fp32" (the paper's).
+        "bf16" / "auto" (bf16 where the device has it natively) run the whole network (encoder,
+        fully connected layers, LSTM, heads) under bfloat16 autocast with fp32 master weights, an
+        fp32 loss and an fp32 LSTM state between steps (``bench/train_throughput.py`` measures the
+        gain on a machine: on an AVX2 CPU without native bf16 it is a 6x slowdown, so "auto" is fp32 there).
     """
 
     preset: str = "paper"

@@ -241,20 +241,23 @@ class DepthLSTMModel(nn.Module):
         ``[B, output_dim]`` (or ``[T, num_envs, output_dim]`` for a batch) actions.
         """
         self._aux_loss = None
-        latent = self._latent(obs, masks, hidden_state)
-        mean = self.mean_of(self.actor_head(latent))
+        with self._arithmetic(obs[self.image_group].device):  # bf16 here with precision bf16; fp32 out
+            latent = self._latent(obs, masks, hidden_state)
+            mean = self.mean_of(self.actor_head(latent)).float()
+            value = self.critic_head(latent).float()
+            stop_logit = None
+            if self.stop_head is not None and self.stop_enabled:
+                stop_logit = self.stop_head(latent).float()
         if self._aux_loss is not None:  # joins PPO's loss through the mean's backward pass
-            mean = attach(mean, self._aux_loss)
-        self._pending_value = (obs, masks, self.critic_head(latent))
+            mean = attach(mean, self._aux_loss.float())
+        self._pending_value = (obs, masks, value)
         if self.stop_head is None:
             if not stochastic_output:
                 return mean
             self.distribution.update(mean)
             return mean + self.distribution.std * self._draw_noise(mean.shape)
-        if self.stop_enabled:
-            stop_logit = self.stop_head(latent)
-        else:  # p ~ 1e-13, no gradient: the paper's head with storage of the same shape
-            stop_logit = latent.new_full((*latent.shape[:-1], 1), -30.0)
+        if stop_logit is None:  # p ~ 1e-13, no gradient: the paper's head with storage of the same shape
+            stop_logit = mean.new_full((*mean.shape[:-1], 1), -30.0)
         if not stochastic_output:
             return deterministic_stop_action(mean, stop_logit)
         self.distribution.update(mean, stop_logit)
@@ -284,13 +287,14 @@ class DepthLSTMModel(nn.Module):
 
     def value(self, obs: TensorDict) -> torch.Tensor:
         """``[B, 1]`` values of one step ``obs`` from the current LSTM state, which stays unchanged."""
-        features = self._step_input(obs)
-        with _single_step_lstm(features.device):
-            out, _ = self.rnn.rnn(features.unsqueeze(0), self.rnn.hidden_state)
-        return self.critic_head(out.squeeze(0))
+        with self._arithmetic(obs[self.image_group].device):
+            features = self._step_input(obs)
+            with _single_step_lstm(features.device):
+                out, _ = self.rnn.rnn(features.unsqueeze(0), _cast_state(self.rnn.hidden_state, features.dtype))
+            return self.critic_head(out.squeeze(0)).float()
 
     def _encode(self, depth: torch.Tensor) -> torch.Tensor:
-        """[n, C, H, W] frames -> [n, visual_features] float32, in the model's :data:`PRECISIONS` arithmetic.
+        """[n, C, H, W] frames -> [n, visual_features] (bfloat16 under :meth:`_arithmetic` with precision bf16).
 
         With an image augment: in evaluation mode its deterministic transform (e.g. the center crop)
         is applied here; in training mode the frames must arrive augmented already (drawn once per
@@ -304,13 +308,22 @@ class DepthLSTMModel(nn.Module):
                 f"training frames are {tuple(depth.shape[1:])} but the encoder takes {self.encoder_shape}: with an "
                 "image augment, training frames arrive augmented (policies.train.augmentation.AugmentedObservations)"
             )
-        bf16 = self._encoder_bf16(depth.device)
-        with torch.autocast(depth.device.type, dtype=torch.bfloat16, enabled=bf16):
-            features = self.visual_fc(self.encoder(depth))
-        return features.float() if bf16 else features
+        return self.visual_fc(self.encoder(depth))
 
-    def _encoder_bf16(self, device: torch.device) -> bool:
-        """Whether the encoder runs in bfloat16 on ``device`` (``precision`` resolved once per device type)."""
+    def _arithmetic(self, device: torch.device) -> contextlib.AbstractContextManager:
+        """The context of every forward pass: bfloat16 autocast where :meth:`_bf16` says so, else nothing.
+
+        Under it the encoder, the fully connected layers, the LSTM and the heads compute in bfloat16
+        (autocast casts the fp32 master weights per operation, so gradients and Adam stay fp32); the
+        forward passes return fp32 actions, values and logits, so the distribution, log-probabilities
+        and PPO's loss are fp32, and the LSTM state kept between collection steps is fp32.
+        """
+        if not self._bf16(device):
+            return contextlib.nullcontext()
+        return torch.autocast(device.type, dtype=torch.bfloat16)
+
+    def _bf16(self, device: torch.device) -> bool:
+        """Whether the network runs in bfloat16 on ``device`` (``precision`` resolved once per device type)."""
         known = self._bf16_on.get(device.type)
         if known is None:
             known = self._bf16_on[device.type] = self.precision == "bf16" or (
@@ -326,7 +339,10 @@ class DepthLSTMModel(nn.Module):
         if masks is None:
             features = self._step_input(obs)
             with _single_step_lstm(features.device):
-                return self.rnn(features).squeeze(0)
+                self.rnn.hidden_state = _cast_state(self.rnn.hidden_state, features.dtype)
+                out = self.rnn(features).squeeze(0)
+                self.rnn.hidden_state = _cast_state(self.rnn.hidden_state, torch.float32)  # kept in fp32
+                return out
         if hidden_state is None:
             raise ModelError("an update batch (masks given) needs the hidden states of its trajectories")
         if isinstance(masks, EpisodeEnds):
@@ -336,7 +352,8 @@ class DepthLSTMModel(nn.Module):
         visual = valid.new_zeros(*masks.shape, valid.shape[-1])
         visual[masks] = valid
         state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
-        padded, _ = self.rnn.rnn(torch.cat([visual, self.state_fc(state)], dim=-1), hidden_state)  # [T, traj, H]
+        features = torch.cat([visual, self.state_fc(state)], dim=-1)
+        padded, _ = self.rnn.rnn(features, _cast_state(hidden_state, features.dtype))  # [T, traj, H]
         self._auxiliary_losses(padded, visual, state, masks)
         return unpad_trajectories(padded, masks)
 
@@ -350,7 +367,7 @@ class DepthLSTMModel(nn.Module):
         visual = self._encode(depth.flatten(0, 1)).view(steps, envs, -1)
         state = torch.cat([obs[g] for g in self.state_groups], dim=-1)
         features = torch.cat([visual, self.state_fc(state)], dim=-1)
-        belief = lstm_over_episodes(self.rnn.rnn, features, ends, hidden_state)
+        belief = lstm_over_episodes(self.rnn.rnn, features, ends, _cast_state(hidden_state, features.dtype))
         if self.aux is not None and torch.is_grad_enabled():  # the tasks must not look across an episode end
             sizes = (belief.shape[-1], visual.shape[-1], state.shape[-1])
             padded, masks = pad_episodes(torch.cat([belief, visual, state], dim=-1), ends)
@@ -464,6 +481,13 @@ def native_bf16(device: torch.device) -> bool:
         except (AttributeError, RuntimeError):
             return False
     return False
+
+
+def _cast_state(state: HiddenState, dtype: torch.dtype) -> HiddenState:
+    """An LSTM state (h, c) (or None) in ``dtype``: the LSTM computes in its input's type under autocast."""
+    if state is None or state[0].dtype == dtype:
+        return state
+    return tuple(part.to(dtype) for part in state)
 
 
 @contextlib.contextmanager

@@ -74,21 +74,37 @@ def test_deterministic_output_is_the_gaussian_mean_and_samples_are_not():
     assert torch.backends.mkldnn.enabled  # the CPU one-step LSTM switch is restored
 
 
-def test_bf16_precision_runs_only_the_encoder_in_bfloat16_and_stays_close_to_fp32():
+def test_bf16_precision_runs_the_whole_network_in_bfloat16_with_fp32_outputs_state_and_gradients():
     exact, env = make_model(**SMALL)
     mixed, _ = make_model(**SMALL, precision="bf16")
     mixed.load_state_dict(exact.state_dict())
     seen = []
-    mixed.encoder.register_forward_hook(lambda module, args, out: seen.append(out.dtype))
+    for module in (mixed.encoder, mixed.visual_fc, mixed.state_fc, mixed.rnn.rnn, mixed.actor_head, mixed.critic_head):
+        module.register_forward_hook(
+            lambda module, args, out: seen.append((out[0] if isinstance(out, tuple) else out).dtype)
+        )
     obs = env.get_observations()
     with torch.no_grad():
         a, b = exact(obs), mixed(obs)
         value = mixed.take_value(obs, None)
-    assert seen == [torch.bfloat16]
-    assert a.dtype == b.dtype == value.dtype == torch.float32
-    assert mixed.get_hidden_state()[0].dtype == torch.float32
+        critic_value = mixed.value(obs)
+    assert seen == [torch.bfloat16] * 11  # the six modules in forward(), all but the actor head again in value()
+    assert a.dtype == b.dtype == value.dtype == critic_value.dtype == torch.float32
+    assert all(part.dtype == torch.float32 for part in mixed.get_hidden_state())
     torch.testing.assert_close(b, a, atol=2e-2, rtol=0.0)
     assert not torch.equal(a, b)  # it did compute in bfloat16
+    # an update pass: fp32 master weights and gradients, close to the fp32 network's
+    exact.reset(), mixed.reset()
+    record = collect(exact, env, steps=6)
+    batch = (torch.stack(record["obs"]), EpisodeEnds(torch.stack(record["dones"])), (record["h"][0], record["c"][0]))
+    grads = [update_pass(model, *batch)[2] for model in (exact, mixed)]
+    assert all(p.dtype == torch.float32 for p in mixed.parameters())
+    errors = []  # each parameter's gradient error relative to the fp32 gradient's norm
+    for g32, g16 in zip(*grads):
+        assert g16.dtype == torch.float32
+        errors.append(float((g16 - g32).norm()) / max(float(g32.norm()), 1e-6))
+    # measured: 8-9% at the first convolution (its gradient comes through every bf16 layer), under 3% elsewhere
+    assert max(errors) < 0.15 and sum(errors) / len(errors) < 0.03
 
 
 def test_precision_auto_follows_the_hardware_and_bad_values_raise():
