@@ -251,6 +251,10 @@ class ModelConfig:
     init_std : initial action standard deviation (actions in [-1, 1]), > 0 (paper preset 1.0).
     action_mean : "linear" (the paper's: the actor head's output is the Gaussian's mean) or "tanh"
         (the mean is ``tanh`` of it, so it stays inside the [-1, 1] action box the env clips to).
+    log_std_scale : > 0, default 1 (the paper's head). Beyond the paper: the learned log std is
+        ``log_std_scale x`` its parameter, so Adam moves it ``log_std_scale`` times faster than the
+        other weights (with the 2.5e-4 rate the std moved from 1.0 to 0.96 in 540k steps even with
+        the entropy bonus cut to 0.001: ``results/learning/entropy.md``). Only with ``stop_prob`` 0.
     stop_prob : 0 (the paper's: the agent stops only by velocities inside the stop box) or, beyond the
         paper, the initial probability in (0, 1) of a learned stop action (a stop logit head; the stop
         reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
@@ -280,6 +284,7 @@ class ModelConfig:
     rnn_num_layers: int | None = None
     init_std: float | None = None
     action_mean: str | None = None
+    log_std_scale: float = 1.0
     stop_prob: float | None = None
     goal_proximity: float | None = None
     aux: str | None = None
@@ -301,6 +306,10 @@ class ModelConfig:
         _expect(self, "init_std", self.init_std > 0, "a number > 0")
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
         _expect(self, "stop_prob", 0 <= self.stop_prob < 1, "a number in [0, 1)")
+        _expect(self, "log_std_scale", self.log_std_scale > 0, "a number > 0")
+        _expect(
+            self, "log_std_scale", self.log_std_scale == 1 or self.stop_prob == 0, "1 with a stop head (stop_prob > 0)"
+        )
         _expect(self, "goal_proximity", self.goal_proximity >= 0, "a length in m >= 0")
         _expect(self, "aux_coef", self.aux_coef > 0, "a number > 0")
         _expect(self, "aux_stop_radius", self.aux_stop_radius > 0, "a length in m > 0")

@@ -58,7 +58,12 @@ from torch import nn
 
 from policies.config import ACTION_MEANS, PRECISIONS
 from policies.models.auxiliary import AuxiliaryLosses, attach, parse_aux
-from policies.models.distributions import GaussianStopDistribution, deterministic_stop_action, stop_logit_bias
+from policies.models.distributions import (
+    GaussianStopDistribution,
+    ScaledLogStdGaussian,
+    deterministic_stop_action,
+    stop_logit_bias,
+)
 from policies.models.encoders import ModelError, build_encoder
 from policies.models.sequences import EpisodeEnds, lstm_over_episodes, pad_episodes
 from scenekit.seeding import derive_seed
@@ -97,6 +102,8 @@ class DepthLSTMModel(nn.Module):
     state_features : size of the embedding of the flat observations.
     rnn_hidden_dim, rnn_num_layers : LSTM size.
     init_std : initial action standard deviation (> 0), learned in log space.
+    log_std_scale : the log std is this times its parameter (> 0; 1: rsl-rl's Gaussian, the paper's):
+        Adam then moves it that many times faster (:class:`policies.models.distributions.ScaledLogStdGaussian`).
     action_mean : "linear" (the head's output is the mean) or "tanh" (the mean stays in [-1, 1]).
     stop_prob : 0 (the paper's: the Gaussian's stop box is the only way to stop) or the initial
         probability, in (0, 1), of a learned stop action (:class:`policies.models.distributions.
@@ -129,6 +136,7 @@ class DepthLSTMModel(nn.Module):
         rnn_num_layers: int = 2,
         init_std: float = 1.0,
         action_mean: str = "linear",
+        log_std_scale: float = 1.0,
         stop_prob: float = 0.0,
         goal_proximity: float = 0.0,
         aux: str = "",
@@ -186,9 +194,13 @@ class DepthLSTMModel(nn.Module):
             raise ModelError(f"stop_prob must be in [0, 1), got {stop_prob}")
         self.stop_head: StopHead | None = None
         self.stop_enabled = True  # False: the stop head neither stops nor learns (stop warm-up)
+        if stop_prob > 0 and log_std_scale != 1:
+            raise ModelError("log_std_scale must be 1 with a stop head (stop_prob > 0)")
         if stop_prob > 0:
             self.stop_head = StopHead(rnn_hidden_dim)
             self.distribution = GaussianStopDistribution(output_dim, init_std=init_std)
+        elif log_std_scale != 1:
+            self.distribution = ScaledLogStdGaussian(output_dim, init_std=init_std, scale=log_std_scale)
         else:
             self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type="log")
         for name, param in self.rnn.rnn.named_parameters():  # DD-PPO: orthogonal LSTM weights, zero biases

@@ -34,7 +34,30 @@ import torch.nn.functional as F
 from rsl_rl.modules.distribution import GaussianDistribution
 from torch.distributions import Normal
 
-__all__ = ["GaussianStopDistribution", "deterministic_stop_action", "stop_logit_bias"]
+__all__ = ["GaussianStopDistribution", "ScaledLogStdGaussian", "deterministic_stop_action", "stop_logit_bias"]
+
+
+class ScaledLogStdGaussian(GaussianDistribution):
+    """rsl-rl's state-independent Gaussian with ``log std = scale x log_std_param`` (``ModelConfig.log_std_scale``).
+
+    Adam moves every parameter by about its learning rate per step, so the scale makes the log std
+    learn ``scale`` times faster than the network's weights, whatever the schedule. The parameter
+    starts at ``log(init_std) / scale``; the std's clamp range is rsl-rl's. ``scale = 1`` is rsl-rl's
+    ``GaussianDistribution(std_type="log")`` exactly.
+    """
+
+    def __init__(self, output_dim: int, init_std: float = 1.0, scale: float = 1.0) -> None:
+        super().__init__(output_dim, init_std=init_std, std_type="log")
+        if not scale > 0:
+            raise ValueError(f"ScaledLogStdGaussian: scale must be > 0, got {scale}")
+        self.scale = float(scale)
+        with torch.no_grad():
+            self.log_std_param.div_(self.scale)
+
+    def update(self, mlp_output: torch.Tensor) -> None:
+        """The distribution N(mean = ``mlp_output``, std = exp(clamp(scale x log_std_param)))."""
+        log_std = (self.scale * self.log_std_param).clamp(self.log_std_range[0], self.log_std_range[1])
+        self._distribution = Normal(mlp_output, torch.exp(log_std))
 
 
 def stop_logit_bias(stop_prob: float) -> float:

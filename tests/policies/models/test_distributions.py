@@ -194,3 +194,39 @@ def test_the_stop_supervision_radius_is_a_setting():
     )
     with pytest.raises(ConfigError, match="aux_stop_radius"):
         ModelConfig(preset="cpu", aux_stop_radius=0.0)
+
+
+def test_scaled_log_std_starts_at_init_std_and_adam_moves_it_scale_times_faster():
+    from rsl_rl.modules.distribution import GaussianDistribution
+
+    from policies.models.distributions import ScaledLogStdGaussian
+
+    mean = torch.zeros(4, 2)
+    moved = []
+    plain = GaussianDistribution(2, init_std=0.5, std_type="log")
+    for dist in (plain, ScaledLogStdGaussian(2, init_std=0.5, scale=10)):
+        dist.update(mean)
+        torch.testing.assert_close(dist.std, torch.full((4, 2), 0.5))
+        optimizer = torch.optim.Adam(dist.parameters(), lr=1e-3)
+        dist.entropy.sum().neg().backward()  # a consistent push: raise the entropy, i.e. the std
+        optimizer.step()
+        dist.update(mean)
+        moved.append(float(dist.std.log().mean() - math.log(0.5)))
+    assert moved[0] == pytest.approx(1e-3, rel=1e-3) and moved[1] == pytest.approx(1e-2, rel=1e-3)
+    with pytest.raises(ValueError, match="scale must be > 0"):
+        ScaledLogStdGaussian(2, scale=0.0)
+
+
+def test_log_std_scale_is_validated_and_reaches_the_model():
+    from policies.models.distributions import ScaledLogStdGaussian
+
+    with pytest.raises(ConfigError, match="log_std_scale"):
+        ModelConfig(preset="cpu", log_std_scale=0.0)
+    with pytest.raises(ConfigError, match="log_std_scale"):
+        ModelConfig(preset="cpu", log_std_scale=10.0, stop_prob=0.01)
+    cfg = ModelConfig(preset="cpu", log_std_scale=10.0, encoder_width=8, visual_features=16, rnn_hidden_dim=16)
+    env = FakeNavVecEnv(2, 40, 40, seed=0)
+    groups = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
+    model = DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
+    assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 10.0
+    assert ModelConfig(preset="cpu").log_std_scale == ModelConfig(preset="paper").log_std_scale == 1.0
