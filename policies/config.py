@@ -167,7 +167,12 @@ PRESETS = {
 """The presets: ``model`` the :class:`ModelConfig` sizes, ``run`` / ``train`` the :class:`RunConfig`
 and :class:`TrainConfig` fields the preset decides unless given (``workers`` None: one per CPU core,
 at most ``num_envs``). "paper": the paper's network (ResNet-18 GroupNorm + 2-layer LSTM 512) and
-DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CPU cores."""
+DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CPU cores.
+
+Measured speed (README "Training speed"; 2-core AMD EPYC, AVX2, fp32): the cpu preset trains at
+about 660 environment steps/s end to end (``bench/train_throughput.py``), its learner alone at
+about 1,270 (``bench/learner_throughput.py``); the paper preset's learner takes about a minute per
+update on such a CPU and is meant for GPUs (``bench/device_learner.sh``)."""
 
 
 @dataclass
