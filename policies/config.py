@@ -171,8 +171,8 @@ DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CP
 
 Measured speed (README "Training speed"; 2-core AMD EPYC, AVX2, fp32): the cpu preset trains at
 about 660 environment steps/s end to end (``bench/train_throughput.py``), its learner alone at
-about 1,270 (``bench/learner_throughput.py``); the paper preset's learner takes about a minute per
-update on such a CPU and is meant for GPUs (``bench/device_learner.sh``)."""
+about 1,270 (``bench/learner_throughput.py``). The paper preset is meant for GPUs
+(``bench/device_learner.sh``); its speed was not measured there."""
 
 
 @dataclass

@@ -46,11 +46,6 @@ class EpisodeEnds:
                 f"EpisodeEnds.dones must be a [T, N] bool tensor, got {self.dones.dtype} {tuple(self.dones.shape)}"
             )
 
-    @property
-    def shape(self) -> torch.Size:
-        """``(T, N)``."""
-        return self.dones.shape
-
 
 def lstm_over_episodes(
     lstm: nn.LSTM, features: torch.Tensor, ends: EpisodeEnds, hidden: tuple[torch.Tensor, torch.Tensor]
