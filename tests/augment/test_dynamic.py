@@ -71,3 +71,10 @@ def test_equal_schedules_make_equal_augmentations():
     assert DynamicObstacles(schedule=Linear(0, 12, 0, 50)) != DynamicObstacles(schedule=Linear(0, 12, 0, 51))
     assert DynamicObstacles(count=3) != DynamicObstacles(count=4)
     assert repr(DynamicObstacles(count=3)) == "DynamicObstacles(count=3)"
+
+
+@pytest.mark.parametrize("schedule", [Constant(3), Linear(0, 12, 0, 10)], ids=["Constant", "Linear"])
+def test_a_bad_step_names_the_schedule_that_got_it(schedule):
+    name = type(schedule).__name__
+    with pytest.raises(AugmentError, match=rf"^{name}\.at step: expected an integer >= 0 \(training steps\), got -1$"):
+        schedule.at(-1)

@@ -306,3 +306,26 @@ def test_cpu_slice_path_equals_the_vectorized_path(op):
     fast = op(x, generator=torch.Generator().manual_seed(11))
     vectorized = op(x.clone().requires_grad_(True), generator=torch.Generator().manual_seed(11))
     assert torch.equal(fast, vectorized.detach())
+
+
+def test_an_infinite_aspect_bound_is_refused():
+    with pytest.raises(AugmentError, match=r"Cutout ratio: expected 0 < min <= max \(finite\), got \(1.0, inf\)"):
+        Cutout(ratio=(1.0, math.inf))
+
+
+@pytest.mark.parametrize("operator", [Crop(), Cutout()], ids=["Crop", "Cutout"])
+def test_a_bad_generator_names_the_operator_that_got_it(operator):
+    name = type(operator).__name__
+    with pytest.raises(AugmentError, match=rf"^{name} generator: expected a torch.Generator, got int$"):
+        operator(torch.zeros(1, 1, 8, 8), generator=0)
+    if isinstance(operator, Cutout):  # the rectangles alone, drawn without an image
+        with pytest.raises(AugmentError, match=r"^Cutout generator: expected a torch.Generator, got str$"):
+            operator.sample(2, 8, 8, "cpu", "seed")
+
+
+def test_a_cutout_thinner_than_a_pixel_and_a_half_is_one_pixel_wide():
+    """Tiny areas at the widest aspects round to one-pixel-wide rectangles (the clamp's floor is 1,
+    not 2): a 0.1% area at aspect 10 on 32 x 32 is ~3.2 x 0.32 pixels."""
+    cutout = Cutout(scale=(0.001, 0.001), ratio=(10.0, 10.0))
+    _, _, rect_h, rect_w = cutout.sample(16, 32, 32, "cpu", generator(0))
+    assert rect_w.tolist() == [1] * 16 and rect_h.tolist() == [3] * 16

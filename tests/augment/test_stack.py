@@ -157,3 +157,20 @@ def test_train_and_eval_reach_every_image_operator_and_output_shape_follows_the_
     assert stack.output_shape((4, 1, 64, 64)) == (4, 1, 59, 59)
     assert stack.output_shape((1, 128, 128)) == (1, 118, 118)
     assert parse_stack("dyn:6").output_shape((1, 128, 128)) == (1, 128, 128)
+
+
+def test_cutout_with_a_colon_and_nothing_after_it_needs_an_area_range():
+    """``cutout:`` is not ``cutout``: the empty argument is an error, not the default range."""
+    with pytest.raises(AugmentSpecError, match="needs an area range"):
+        parse_stack("cutout:")
+
+
+def test_the_refusals_of_unwritable_operators_name_the_operator_and_the_reason():
+    with pytest.raises(AugmentSpecError) as caught:
+        AugmentStack(image=Compose([Cutout(value=1.0)]))
+    assert caught.value.part == "cutout"
+    assert "'cutout' has a ratio or fill value a spec cannot express (only the area range)\n" in str(caught.value)
+    with pytest.raises(AugmentSpecError) as caught:
+        AugmentStack(image=Compose([Compose([Crop()])]))
+    assert caught.value.part == "Compose"
+    assert "'Compose' cannot be written as a spec operator\n" in str(caught.value)

@@ -136,3 +136,45 @@ def test_bad_settings_and_calls_raise_crowd_errors(apartment):
         crowd.step(0.1)
     with pytest.raises(CrowdError, match="Generator"):
         crowd.reset(0, np.zeros(3), 0, obstacles=rectangles)
+
+
+def test_the_start_clearance_is_measured_from_the_robot_wherever_it_stands(apartment):
+    """A robot far from the origin and a wide clearance: every start keeps it (a clearance measured
+    from anywhere but the robot, e.g. a sign slip in one coordinate, lets starts crowd the robot)."""
+    navmesh, rectangles = apartment
+    settings = OrcaSettings(start_clearance=2.5)
+    robot = np.array([6.5, 4.5, 0.0])
+    for seed in range(3):
+        xy = rollout(navmesh, rectangles, 6, seed, 0, robot=robot, settings=settings)[2][0, :, :2]
+        assert np.hypot(*(xy - robot[:2]).T).min() >= 2.5
+
+
+def test_each_pedestrian_walks_on_its_own_63_bit_seeded_stream(apartment):
+    """reset draws one seed in [0, 2**63) per pedestrian: a narrower range would let streams repeat."""
+    navmesh, rectangles = apartment
+    for seed in range(3):
+        crowd = rollout(navmesh, rectangles, 12, seed, 0)[0]
+        seeds = [int(s) for s in crowd._seeds]
+        assert len(set(seeds)) == 12 and max(seeds) >= 2**40 and min(seeds) >= 0
+
+
+def test_a_one_point_path_is_redrawn_rather_than_leaving_a_pedestrian_without_waypoints(apartment, monkeypatch):
+    """A goal drawn on the pedestrian's own spot gives a one-point path: the next goal is drawn."""
+    navmesh, rectangles = apartment
+    real, calls = navmesh.shortest_path, []
+
+    def first_is_a_point(start, goal):
+        calls.append(1)
+        path = np.asarray(real(start, goal))
+        return path[:1] if len(calls) == 1 else path
+
+    monkeypatch.setattr(navmesh, "shortest_path", first_is_a_point)
+    crowd = rollout(navmesh, rectangles, 1, 0, 0)[0]
+    assert len(calls) >= 2 and len(crowd._run.waypoints[0]) >= 1
+
+
+def test_stepping_before_reset_names_the_call_to_make():
+    crowd = OrcaCrowd.__new__(OrcaCrowd)
+    crowd._ready = False
+    with pytest.raises(CrowdError, match=r"^OrcaCrowd\.step: call reset\(rng, agent_start\) first$"):
+        crowd.step(0.1)

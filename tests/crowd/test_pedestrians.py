@@ -442,3 +442,15 @@ def test_actors_match_scenekits_human_and_cylinder_builders(room):
         mine, theirs = crowd.actors(), build(crowd.positions[:, :2], crowd.positions[:, 2], 1.6, 0.2)
         for field in ("cylinder_xy", "cylinder_base_z", "cylinder_height", "cylinder_radius"):
             np.testing.assert_allclose(getattr(mine, field), getattr(theirs, field), rtol=0, atol=1e-12)
+
+
+def test_in_a_room_smaller_than_a_meter_the_fallback_stands_at_the_farthest_draw():
+    """Nothing is clear of the start and no draw is even 1 m away: the fallback still stands each
+    pedestrian at the farthest point drawn (a fallback that only knows gaps above 1 m has none)."""
+    small = build_navmesh(boxes("small", [floor(1.5, 1.5, 0.75, 0.75)]))
+    start = np.array([0.75, 0.75, 0.0])
+    crowd = Crowd(small, 3, settings=CrowdSettings(min_start_clearance=5.0, max_tries=20))
+    crowd.reset(np.random.default_rng(0), start)
+    gaps = np.hypot(*(crowd.positions - start)[:, :2].T)
+    assert all(len(p) == 1 for p in crowd.paths)
+    assert np.all(gaps < 1.0) and np.all(gaps > 0.3)  # the farthest of 40 uniform draws, not the start
