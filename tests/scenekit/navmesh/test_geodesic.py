@@ -411,3 +411,17 @@ def test_islands_the_coarse_graph_misses_fall_back_to_the_cell_stencil():
         assert relative_error(got, want) < TOLERANCE
     assert_path_on_navmesh(mesh, mesh.shortest_path(a, b))
     assert mesh._finder._graph is not None  # the stencil graph was built for the fallback
+
+
+def test_the_geodesic_over_a_corrugated_floor_follows_its_ups_and_downs():
+    """A floor rippled every 2 cells (1 cm amplitude): the path's length is sampled at half a cell, so
+    it climbs each ripple of the navmesh's floor; sampled every 2 cells it would look flat."""
+    x = np.arange(0.0, 4.0001, 0.0125)
+    z = 0.01 * np.sin(2 * np.pi * x / 0.1)
+    n = len(x)
+    vertices = np.concatenate([np.stack([x, np.zeros(n), z], 1), np.stack([x, np.full(n, 1.5), z], 1)])
+    faces = np.array([f for k in range(n - 1) for f in ([k, k + 1, n + k + 1], [k, n + k + 1, n + k])])
+    mesh = build((vertices, faces), name="corrugated")
+    a, b = np.array([0.5, 0.75, 0.0]), np.array([3.5, 0.75, 0.0])
+    ratio = mesh.geodesic_distance(a, b) / 3.0
+    assert 1.01 < ratio < 1.1  # the mesh's own surface is ~9 % longer than flat

@@ -499,3 +499,29 @@ def test_settings_default_to_the_locobot_and_for_robot_takes_another():
 def test_settings_out_of_range_name_the_field_range_and_value(field, value, message):
     with pytest.raises(NavMeshError, match=message):
         NavMeshSettings(**{field: value})
+
+
+def test_a_distance_fields_goal_is_float64_meters_whatever_it_was_given_as():
+    mesh = build_navmesh(scene_of(quad(0, 0, 3, 2), name="int_goal"))
+    field = mesh.distance_field([1, 1, 0])
+    assert field.goal.dtype == np.float64 and field.goal.tolist() == [1.0, 1.0, 0.0]
+
+
+def test_a_post_thinner_than_a_cell_still_blocks_its_cell():
+    """Triangles whose footprint lies inside one column are rasterized too: 2 cm posts, placed at
+    several offsets within their cells, each take the floor around them out of the navmesh."""
+    posts = [(1.0 + 0.5 * k + 0.011 * k, 1.0) for k in range(4)]
+    parts = [quad(0, 0, 4, 2)] + [box((x, y, 0.0), (x + 0.02, y + 0.02, 1.5)) for x, y in posts]
+    mesh = build_navmesh(scene_of(*parts, name="posts"))
+    for x, y in posts:
+        assert not mesh.is_navigable([x + 0.01, y + 0.01, 0.0]), (x, y)
+    assert mesh.is_navigable([1.25, 0.3, 0.0])
+
+
+def test_triangles_that_cover_no_column_give_an_empty_heightfield():
+    """Stage 1 on triangles outside its grid: no spans, every array empty (not one stray span)."""
+    s = SETTINGS
+    outside = scene_of(quad(20, 20, 21, 21), name="outside")
+    for tri in (outside.vertices[outside.faces], np.zeros((0, 3, 3))):
+        hf = rasterize_triangles(tri, 0.0, 0.0, 200, 200, s.cell_size, s.cell_height, s.max_slope_deg, s.max_climb)
+        assert [len(a) for a in (hf.column, hf.bottom, hf.top, hf.top_z, hf.floor_z, hf.walkable)] == [0] * 6

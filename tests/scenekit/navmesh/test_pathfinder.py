@@ -148,3 +148,37 @@ def test_dijkstra_trees_are_cached_per_root_with_lru_eviction():
     assert len(calls) == 1 + TREE_CACHE and len(finder._trees) == TREE_CACHE
     assert finder.length(ua, ca, ub, cb) == first  # evicted, rebuilt, same answer
     assert len(calls) == 2 + TREE_CACHE
+
+
+def test_corner_tightening_bends_the_path_at_the_walls_corners_exactly(wall_grid):
+    """String pulling bends at cell centers (~2 % longer here); tightening moves the bends to the
+    wall's corners, so the length is the true shortest path up to the 1e-6-cell inset."""
+    finder, index = wall_grid
+    (ua, ca), (ub, cb) = at(index, A), at(index, B)
+    assert finder.length(ua, ca, ub, cb) == pytest.approx(WALL_SHORTEST, rel=1e-6)
+
+
+def test_islands_the_finder_labels_itself_cover_an_isolated_last_cell():
+    mask = np.ones((5, 5), dtype=bool)
+    mask[4, 3] = mask[3, 4] = False  # the last cell (i = j = 4) has no navigable neighbour
+    finder, index = finder_of(mask)
+    n = int(mask.sum())
+    assert index[0, 4, 4] == n - 1
+    assert len(finder.cell_island) == n
+    assert len(set(finder.cell_island[:-1].tolist())) == 1 and finder.cell_island[-1] != finder.cell_island[0]
+
+
+def test_coarse_nodes_the_goal_sees_within_the_seed_radius_get_their_exact_distance():
+    """PathFinder.field seeds the coarse graph with the exact straight-line distance of every node
+    within SEED_RADIUS cells that the goal sees (module docstring), on every side of the goal."""
+    from scenekit.navmesh.pathfinder import SEED_RADIUS
+
+    finder, index = finder_of(np.ones((64, 64), dtype=bool))
+    goal_uv, goal_cell = at(index, (30.3, 32.7))  # a node column 23.2 cells to +i
+    values = finder.field(goal_uv, goal_cell)
+    nodes = np.flatnonzero(finder.coarse.node_at >= 0)
+    flat = np.hypot(*(finder.cell_uv[nodes] - goal_uv).T)
+    seeded = nodes[flat <= SEED_RADIUS]
+    offsets = finder.cell_uv[seeded] - goal_uv
+    assert (offsets[:, 0] > SEED_RADIUS - 1).any() and (offsets[:, 0] < 4 - SEED_RADIUS).any()  # both ends of i
+    np.testing.assert_allclose(values[seeded], flat[flat <= SEED_RADIUS] * CELL, rtol=1e-12)
