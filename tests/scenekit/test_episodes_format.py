@@ -202,3 +202,22 @@ def test_a_failed_save_leaves_the_old_file_whole_and_no_temporary(tmp_path, monk
         save_episodes([_episode(i) for i in range(50)], path)
     assert path.read_bytes() == old
     assert sorted(p.name for p in tmp_path.iterdir()) == ["eps.json.gz"]
+
+
+def test_an_episode_without_a_stored_geodesic_loads_with_nan(tmp_path):
+    """``info.geodesic_distance`` is optional in Habitat files: missing, it reads as NaN (unknown)."""
+    raw = _raw_episode()
+    del raw["info"]
+    path = tmp_path / "bare.json"
+    path.write_text(json.dumps({"episodes": [raw]}))
+    (episode,) = load_episodes(path)
+    assert math.isnan(episode.geodesic_distance) and episode.info == {}
+
+
+@pytest.mark.parametrize("top", [[], {"episode": []}, {"episodes": {}}], ids=["list", "no-episodes", "not-a-list"])
+def test_a_file_without_an_episodes_list_names_the_file_and_the_layout(tmp_path, top):
+    path = tmp_path / "odd.json"
+    path.write_text(json.dumps(top))
+    with pytest.raises(EpisodeError) as caught:
+        load_episodes(path)
+    assert str(caught.value) == f"{path}: expected a JSON object with an 'episodes' list"

@@ -179,3 +179,45 @@ def test_bad_settings():
 def test_bad_settings_name_the_field_range_and_value(values, message):
     with pytest.raises(EpisodeError, match=message):
         EpisodeSettings(**values)
+
+
+def test_start_and_goal_are_drawn_on_one_big_island_chosen_by_area(two_rooms, monkeypatch):
+    """Every draw names the island: the goal's island is drawn in proportion to the big islands'
+    areas, and the starts tried for that goal come from the same island."""
+    draws = []
+    real = two_rooms.sample_navigable
+
+    def recorded(rng, island=None):
+        draws.append(island)
+        return real(rng, island=island)
+
+    monkeypatch.setattr(two_rooms, "sample_navigable", recorded)
+    generate_episodes(two_rooms, "rooms.glb", 60, np.random.default_rng(3), EpisodeSettings())
+    big = [isl.id for isl in two_rooms.islands if isl.radius_m >= EpisodeSettings().min_island_radius]
+    assert len(big) == 2 and all(island in big for island in draws)
+    share = np.mean([island == 1 for island in draws])  # the platform: ~9 % of the big islands' area
+    area = two_rooms.islands[1].area_m2 / sum(two_rooms.islands[i].area_m2 for i in big)
+    assert 0.3 * area < share < 3 * area
+
+
+def test_an_episode_across_islands_says_it_can_never_be_reached(two_rooms):
+    start, goal = two_rooms.snap([2.0, 2.0, 0.0]), two_rooms.snap([31.5, 1.5, 0.0])
+    with pytest.raises(EpisodeError, match=r"but the start is on island \d+; it can never be reached$"):
+        validate_episode(PointNavEpisode("9", "rooms.glb", start, 0.0, goal), two_rooms)
+
+
+def test_validate_episodes_quotes_the_first_few_problems_and_counts_the_rest(two_rooms):
+    off = [
+        PointNavEpisode(str(k), "rooms.glb", np.array([50.0, 50.0 + k, 0.0]), 0.0, two_rooms.snap([2, 2, 0]))
+        for k in range(8)
+    ]
+    with pytest.raises(EpisodeError) as caught:
+        validate_episodes(off, two_rooms, shown=3)
+    message = str(caught.value)
+    assert message.startswith("8 of 8 episodes") and message.endswith("; ... and 5 more")
+    assert "episode 2 " in message and "episode 3 " not in message
+
+
+def test_equal_shortest_and_longest_geodesics_are_refused():
+    with pytest.raises(EpisodeError, match=r"need min_geodesic < max_geodesic, got 3.0, 3.0"):
+        EpisodeSettings(min_geodesic=3.0, max_geodesic=3.0)
