@@ -10,6 +10,13 @@ they all pass, and counts as surviving too when no selected test reaches the mut
 ``mutation_kill_rate`` over every checked mutant of the modules run. Surviving mutants (their diffs)
 are written to ``<survivors-dir>/<module>.txt``; ``docs/mutation.md`` says what each one means.
 
+mutmut runs each mutant through a trampoline in its own copy, and some mutants never take effect there
+(e.g. in a ``@staticmethod`` that another library calls): the tests pass because they ran the original
+code. So every mutant mutmut reports undetected is then *applied to the source text* of a clean copy
+and the module's tests are run on it directly; one they fail on counts as killed, and
+``mutation_tool_missed_<module>`` says how many there were. A survivor whose diff cannot be placed
+in the source (it matches no single place) stays undetected.
+
 The work tree is never touched: every module runs in a fresh copy of the packages, tests and
 pyproject.toml under a temporary folder (``../shared`` linked beside it, as the tests expect), removed
 afterwards, also after Ctrl-C, SIGTERM or a module time-out (mutmut runs in its own process group,
@@ -47,6 +54,8 @@ SHARED = REPO.parent / "shared"
 #: What each temporary copy holds (the import packages, the tests and the pytest settings).
 COPIED = ("scenekit", "crowd", "augment", "policies", "dynnav", "tests", "pyproject.toml")
 PACKAGES = ("scenekit", "crowd", "augment", "policies", "dynnav")
+#: Seconds one direct run of a module's tests may take (the check of a mutmut survivor).
+TEST_TIMEOUT = 900
 MUTMUT_VERSION = "3.8.1"  # the pin of the ``mutation`` extra; the mutant sampling reads its files
 
 #: mutmut exit status -> outcome (mutmut.stats.status_by_exit_code's names).
@@ -113,11 +122,19 @@ MODULES: dict[str, Target] = {
     ),
     "config": Target(
         ("policies/config.py", "policies/train/loop.py", "policies/train/ppo.py"),
-        ("tests/policies/test_config.py", "tests/policies/train/test_settings_reach_rsl_rl.py"),
+        (
+            "tests/policies/test_config.py",
+            "tests/policies/train/test_settings_reach_rsl_rl.py",
+            "tests/policies/train/test_training.py",  # the loop's finite checks, logging, saves, threads
+        ),
     ),
     "checkpoints": Target(
         ("policies/train/checkpoints.py",),
-        ("tests/policies/train/test_resume_equivalence.py", "tests/policies/train/test_training.py"),
+        (
+            "tests/policies/train/test_checkpoints.py",
+            "tests/policies/train/test_resume_equivalence.py",
+            "tests/policies/train/test_training.py",
+        ),
     ),
     "seeding": Target(
         ("scenekit/seeding.py", "policies/evaluate/episodes.py"),
@@ -188,14 +205,22 @@ def child_environment() -> dict[str, str]:
     return env
 
 
-def run_group(command: list[str], cwd: Path, log: Path, timeout: float | None) -> int | None:
+def run_group(
+    command: list[str], cwd: Path, log: Path, timeout: float | None, env: dict[str, str] | None = None
+) -> int | None:
     """Run ``command`` in its own process group, output to ``log``; its exit status, None on a ``timeout``.
 
-    The group is killed on a time-out and on any exception in this process (Ctrl-C, SIGTERM).
+    ``env``: variables set on top of :func:`child_environment`. The group is killed on a time-out and
+    on any exception in this process (Ctrl-C, SIGTERM).
     """
     with open(log, "a") as output:
         process = subprocess.Popen(
-            command, cwd=cwd, stdout=output, stderr=subprocess.STDOUT, env=child_environment(), start_new_session=True
+            command,
+            cwd=cwd,
+            stdout=output,
+            stderr=subprocess.STDOUT,
+            env={**child_environment(), **(env or {})},
+            start_new_session=True,
         )
         try:
             return process.wait(timeout=timeout)
@@ -304,16 +329,23 @@ def run_module(name: str, args: argparse.Namespace) -> dict[str, int]:
         generated = mutant_names(workspace, target)
         wanted = selected or generated
         status = {mutant: results.get(mutant, "not checked") for mutant in wanted}
+        missed = 0
+        undetected = sorted(mutant for mutant, outcome in status.items() if outcome in UNDETECTED)
+        if undetected and run_tests(workspace, target, root / "clean.log") == 0:  # a failing suite confirms nothing
+            for mutant in undetected:
+                if killed_when_applied(workspace, target, show(workspace, mutant), root / "applied.log"):
+                    status[mutant], missed = "killed when applied to the source (mutmut's run missed it)", missed + 1
         survivors = sorted(mutant for mutant, outcome in status.items() if outcome in UNDETECTED)
         write_survivors(name, workspace, survivors, status, args)
         counts = {
             "mutants": len(generated),
             "sampled": len(wanted),
-            "checked": sum(outcome in DETECTED | UNDETECTED for outcome in status.values()),
-            "killed": sum(outcome in DETECTED for outcome in status.values()),
+            "checked": sum(outcome in DETECTED | UNDETECTED for outcome in status.values()) + missed,
+            "killed": sum(outcome in DETECTED for outcome in status.values()) + missed,
             "survived": sum(outcome in ("survived", "suspicious") for outcome in status.values()),
             "no_tests": sum(outcome == "no tests" for outcome in status.values()),
             "timeout": sum(outcome == "timeout" for outcome in status.values()),
+            "tool_missed": missed,
             "finished": int(code is not None),
         }
         if args.keep:
@@ -323,6 +355,58 @@ def run_module(name: str, args: argparse.Namespace) -> dict[str, int]:
         if not args.keep:
             shutil.rmtree(root, ignore_errors=True)
         print(f"mutation_seconds_{name}: {time.perf_counter() - start:.0f}", flush=True)
+
+
+def apply_diff(source: str, diff: str) -> str | None:
+    """``source`` with a ``mutmut show`` diff applied, or None when a hunk fits no single place.
+
+    mutmut's hunks are numbered within the mutated function and show a method's body dedented, so
+    each hunk's old lines (context and removed) are looked up as text at the indentations 0, 4, 8.
+    """
+    hunks: list[tuple[list[str], list[str]]] = []
+    for line in diff.splitlines():
+        if line.startswith("@@"):
+            hunks.append(([], []))
+        elif hunks and not line.startswith(("---", "+++")):
+            mark, text = (line[:1], line[1:]) if line[:1] in "+- " and line else (" ", "")
+            if mark in " -":
+                hunks[-1][0].append(text)
+            if mark in " +":
+                hunks[-1][1].append(text)
+    if not hunks:
+        return None
+    for old, new in hunks:
+        for indent in ("", "    ", "        "):
+            before = "\n".join(indent + text if text else text for text in old)
+            if source.count(before) == 1:
+                source = source.replace(before, "\n".join(indent + text if text else text for text in new))
+                break
+        else:
+            return None
+    return source
+
+
+def killed_when_applied(workspace: Path, target: Target, diff: str, log: Path) -> bool:
+    """Whether the module's tests fail with ``diff`` applied to the copy's source text (restored after)."""
+    header = next((line for line in diff.splitlines() if line.startswith("--- ")), "")
+    path = workspace / header[4:].strip()
+    if not header or path.suffix != ".py" or not path.is_file():
+        return False
+    original = path.read_text()
+    mutated = apply_diff(original, diff)
+    if mutated is None or mutated == original:
+        return False
+    path.write_text(mutated)
+    try:
+        return run_tests(workspace, target, log) not in (0, None)
+    finally:
+        path.write_text(original)
+
+
+def run_tests(workspace: Path, target: Target, log: Path) -> int | None:
+    """Exit status of pytest over the module's tests in the copy (stopping at the first failure)."""
+    command = [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *target.tests]
+    return run_group(command, workspace, log, TEST_TIMEOUT, {"PYTHONPATH": str(workspace)})
 
 
 def write_survivors(name: str, workspace: Path, survivors: list[str], status: dict, args) -> None:
@@ -367,7 +451,7 @@ def main() -> None:
     total = {"killed": 0, "checked": 0}
     for name in names:
         counts = run_module(name, args)
-        for key in ("mutants", "sampled", "checked", "killed", "survived", "no_tests", "timeout"):
+        for key in ("mutants", "sampled", "checked", "killed", "survived", "no_tests", "timeout", "tool_missed"):
             print(f"mutation_{key}_{name}: {counts[key]}")
         if not counts["finished"]:
             print(f"mutation_timed_out_{name}: True")

@@ -1,0 +1,131 @@
+"""policies.train.checkpoints on files made by hand: why a file is refused, where its tensors go, that no
+code is unpickled, where the resume warning points, and how corrupt files are set aside."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from policies.errors import CheckpointError
+from policies.train import checkpoints
+from policies.train.checkpoints import CHECKPOINT_KEYS, read_checkpoint, resume_checkpoint, set_aside_after
+
+
+def checkpoint(path, iteration=1):
+    """A file with every key a training checkpoint holds (tensors and plain data)."""
+    saved = {key: {"w": torch.zeros(2)} for key in CHECKPOINT_KEYS}
+    saved["iter"] = iteration
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(saved, path)
+    return path
+
+
+class Unsafe:
+    """Pickled code: a weights-only load must refuse it."""
+
+    def __reduce__(self):
+        return (print, ("unpickled code ran",))
+
+
+def spoil(path, kind):
+    good = checkpoint(path).read_bytes()
+    if kind == "empty":
+        path.write_bytes(b"")
+    elif kind == "truncated":
+        path.write_bytes(good[:300])
+    elif kind == "random bytes":
+        path.write_bytes(np.random.default_rng(0).bytes(5000))
+    elif kind == "a list":
+        torch.save([1, 2], path)
+    elif kind == "a dict without keys":
+        torch.save({"iter": 1}, path)
+    elif kind == "TorchScript":
+        with warnings.catch_warnings():  # torch.jit's deprecation note
+            warnings.simplefilter("ignore", DeprecationWarning)
+            torch.jit.save(torch.jit.script(torch.nn.Linear(2, 2)), str(path))
+    elif kind == "pickled code":
+        torch.save({**torch.load(path, weights_only=True), "extra": Unsafe()}, path)
+
+
+@pytest.mark.parametrize(
+    "kind, reason",
+    [
+        ("empty", "the file is empty or ends early"),
+        ("truncated", "truncated, or not a torch file"),
+        ("random bytes", "not a torch file of tensors"),
+        ("a list", "a torch file holding a list"),
+        ("a dict without keys", "a torch file holding a dict without actor_state_dict, critic_state_dict, "),
+        ("TorchScript", "a TorchScript file, e.g. from policies export, not a training checkpoint"),
+        ("pickled code", "not a torch file of tensors"),
+    ],
+)
+def test_a_refused_file_gets_the_reason_that_fits_it(tmp_path, kind, reason, capsys):
+    path = tmp_path / "model_0001.pt"
+    spoil(path, kind)
+    with pytest.raises(CheckpointError) as caught:
+        read_checkpoint(path)
+    assert str(caught.value).startswith(f"{path}: corrupt or unreadable checkpoint ({reason}")
+    assert "unpickled code ran" not in capsys.readouterr().out  # weights only: nothing was executed
+
+
+@pytest.mark.parametrize(
+    "error, reason",
+    [(RuntimeError(""), "RuntimeError: no details"), (ValueError("first line\nsecond"), "ValueError: first line")],
+)
+def test_any_other_load_error_is_named_by_its_type_and_first_line(tmp_path, monkeypatch, error, reason):
+    path = checkpoint(tmp_path / "model_0001.pt")
+
+    def failing(*args, **kwargs):
+        raise error
+
+    monkeypatch.setattr(torch, "load", failing)
+    with pytest.raises(CheckpointError, match=rf"corrupt or unreadable checkpoint \({reason}\)$"):
+        read_checkpoint(path)
+
+
+def test_tensors_are_loaded_where_map_location_says(tmp_path):
+    path = checkpoint(tmp_path / "model_0001.pt")
+    assert read_checkpoint(path)["actor_state_dict"]["w"].device.type == "cpu"
+    assert read_checkpoint(path, map_location="meta")["actor_state_dict"]["w"].device.type == "meta"
+
+
+def test_only_torchs_user_warnings_are_hidden_while_loading(tmp_path, monkeypatch):
+    """torch's UserWarning on a TorchScript file is replaced by the error; any other warning passes."""
+    path = checkpoint(tmp_path / "model_0001.pt")
+    real = torch.load
+
+    def noisy(*args, **kwargs):
+        warnings.warn("a user note", UserWarning)
+        warnings.warn("the disk is slow", ResourceWarning)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(torch, "load", noisy)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        read_checkpoint(path)
+    assert [type(w.message) for w in caught] == [ResourceWarning]
+
+
+def test_the_resume_warning_points_at_the_checkpoints_module(tmp_path):
+    """stacklevel 1: whoever calls resume_checkpoint (the command's checks, then the run), the warning
+    comes from one place, so Python's default filter shows it once."""
+    out = tmp_path / "run"
+    checkpoint(out / "checkpoints" / "model_0001.pt", 1)
+    spoil(out / "checkpoints" / "model_0002.pt", "truncated")
+    with pytest.warns(UserWarning, match="skipping .*model_0002.pt") as caught:
+        assert resume_checkpoint(out, True).name == "model_0001.pt"
+    assert [w.filename for w in caught] == [checkpoints.__file__]
+
+
+def test_corrupt_files_set_aside_twice_get_numbered_names(tmp_path):
+    out = tmp_path / "run"
+    start = checkpoint(out / "checkpoints" / "model_0001.pt", 1)
+    names = []
+    for _ in range(3):
+        spoil(out / "checkpoints" / "model_0002.pt", "truncated")
+        names += [p.name for p in set_aside_after(out, start)]
+    assert names == ["model_0002.pt.corrupt", "model_0002.pt.corrupt2", "model_0002.pt.corrupt3"]
+    assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["model_0001.pt", *names]
