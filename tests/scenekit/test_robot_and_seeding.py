@@ -62,3 +62,14 @@ def test_episode_streams_are_independent_and_repeatable():
     assert not np.array_equal(draws["episode"], other_scene)
     a, b = seeding.scene_schedule_rng(2, 0).permutation(10), seeding.scene_schedule_rng(2, 1).permutation(10)
     assert not np.array_equal(a, b) and np.array_equal(a, seeding.scene_schedule_rng(2, 0).permutation(10))
+
+
+def test_the_augment_seed_defaults_to_rank_0_at_update_0():
+    assert seeding.augment_seed(7) == seeding.augment_seed(7, 0, 0) != seeding.augment_seed(7, 0, 1)
+
+
+def test_each_scene_gets_its_own_episode_generation_stream():
+    draws = {name: seeding.episode_generation_rng(3, name).integers(2**62, size=4).tolist() for name in "ab"}
+    assert draws["a"] == seeding.episode_generation_rng(3, "a").integers(2**62, size=4).tolist()
+    assert draws["a"] != draws["b"]
+    assert draws["a"] == np.random.default_rng(seeding.scene_sequence(3, "a")).integers(2**62, size=4).tolist()

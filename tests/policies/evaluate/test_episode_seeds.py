@@ -206,3 +206,100 @@ def test_worker_processes_give_every_episode_the_same_seed_and_pedestrians_as_on
     two = run_all(FORWARD, room_config, 3, BASE_SEED, workers=2, keep=[0, 1, 2])
     assert [r["index"] for r in two] == [0, 1, 2] and [r["seed"] for r in two] == PINNED[:3]
     assert two == one
+
+
+class RecordingStubEnv(StubEnv):
+    """The stub with an episode (its goal) and moving positions, for the records' trajectories."""
+
+    def __init__(self, config):
+        super().__init__(config)
+        self.episode = type("Episode", (), {"goal_position": np.array([4.0, 5.0, 0.25])})()
+
+    def _info(self):
+        steps = len(self.actions[-1]) if self.actions else 0
+        return {"position": np.array([0.1 * steps, 0.2, 0.0]), "episode_id": f"ep{self.index}", "scene_id": "stub"}
+
+
+class FakeRecorder:
+    made: list = []
+
+    def __init__(self, env, path):
+        self.path, self.added = path, []
+        FakeRecorder.made.append(self)
+
+    def add(self, obs, info):
+        self.added.append(info)
+
+    def close(self):
+        return self.path.with_suffix(".mp4")
+
+
+def test_records_carry_the_episode_its_metrics_trajectory_goal_and_video(monkeypatch, tmp_path):
+    monkeypatch.setattr("policies.envs.NavEnv", RecordingStubEnv)
+    monkeypatch.setattr("policies.evaluate.video.EpisodeRecorder", FakeRecorder)
+    FakeRecorder.made = []
+    records = run_episodes(FORWARD, None, [0, 1], BASE_SEED, keep=[1], video=[1], video_dir=str(tmp_path))
+    first, second = records
+    assert (first["episode_id"], second["episode_id"]) == ("ep0", "ep1")
+    assert first["success"] == 0.0 and first["steps"] == float(StubEnv.STEPS)  # the task's metrics
+    assert "agent_xy" not in first and "video" not in first
+    assert second["agent_xy"] == [[0.1 * k, 0.2] for k in range(StubEnv.STEPS + 1)]
+    assert second["goal_xy"] == [4.0, 5.0]
+    assert second["video"] == "episode_0001.mp4"
+    (recorder,) = FakeRecorder.made
+    assert len(recorder.added) == StubEnv.STEPS + 1 and all(isinstance(info, dict) for info in recorder.added)
+
+
+def test_an_unknown_policy_kind_lists_the_valid_ones():
+    from policies.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"^unknown policy kind 'greedy'; valid: checkpoint, random, forward$"):
+        PolicySpec("greedy")
+
+
+def test_the_evaluation_pool_forks_its_workers_from_a_fork_server():
+    from policies.evaluate.episodes import evaluation_pool
+
+    pool = evaluation_pool(1)
+    try:
+        assert pool._mp_context.get_start_method() == "forkserver"
+    finally:
+        pool.shutdown()
+    assert evaluation_pool(0) is None
+
+
+class FrameStubEnv(StubEnv):
+    """The stub with 40 x 40 depth frames, the size of the tiny training run's network."""
+
+    def _obs(self):
+        return {"depth": np.full((1, 40, 40), 0.5, np.float32), "state": np.array([3.0, 1, 0, 0, 0], np.float32)}
+
+
+def test_a_checkpoint_policy_acts_deterministically_from_its_weights(monkeypatch, tmp_path):
+    """kind "checkpoint" loads the run's network (model fields, augment, depth size) and starts each
+    episode from a fresh recurrent state: the same episode gives the same actions, episode after episode."""
+    from policies.config import TrainConfig
+    from policies.envs.fake import FakeNavVecEnv
+    from policies.train import checkpoint_path, train
+
+    model = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
+    cfg = TrainConfig.from_dict(
+        {
+            "total_steps": 32,
+            "num_envs": 4,
+            "out_dir": str(tmp_path / "run"),
+            "log_interval": 0,
+            "ppo": {"num_steps_per_env": 8},
+            "model": model,
+        }
+    )
+    train(FakeNavVecEnv(4, 40, 40, max_episode_length=6), cfg)
+    spec = PolicySpec("checkpoint", checkpoint=str(checkpoint_path(cfg.out_dir, 1)), model=model, depth_size=40)
+    monkeypatch.setattr("policies.envs.NavEnv", FrameStubEnv)
+    StubEnv.made = []
+    run_episodes(spec, None, [0, 1], BASE_SEED)
+    (env,) = StubEnv.made
+    first, second = env.actions
+    assert len(first) == StubEnv.STEPS and first == second  # deterministic, a fresh state per episode
+    assert all(len(action) == 2 and all(-1.0 <= a <= 1.0 for a in action) for action in first)
+    assert first != [[1.0, 0.0]] * StubEnv.STEPS  # not the forward baseline
