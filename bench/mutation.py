@@ -125,7 +125,8 @@ MODULES: dict[str, Target] = {
         (
             "tests/policies/test_config.py",
             "tests/policies/train/test_settings_reach_rsl_rl.py",
-            "tests/policies/train/test_training.py",  # the loop's finite checks, logging, saves, threads
+            "tests/policies/train/test_training.py",  # the loop's finite checks, saves, resume
+            "tests/policies/train/test_loop.py",
         ),
     ),
     "checkpoints": Target(
