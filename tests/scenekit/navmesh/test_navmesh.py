@@ -525,3 +525,11 @@ def test_triangles_that_cover_no_column_give_an_empty_heightfield():
     for tri in (outside.vertices[outside.faces], np.zeros((0, 3, 3))):
         hf = rasterize_triangles(tri, 0.0, 0.0, 200, 200, s.cell_size, s.cell_height, s.max_slope_deg, s.max_climb)
         assert [len(a) for a in (hf.column, hf.bottom, hf.top, hf.top_z, hf.floor_z, hf.walkable)] == [0] * 6
+
+
+def test_the_build_stats_count_the_grids_columns_and_locate_says_minus_one_off_the_navmesh():
+    mesh = build_navmesh(scene_of(quad(0, 0, 3, 2), name="stats"))
+    ny, nx = mesh.shape
+    assert mesh.stats["columns"] == nx * ny and nx != ny
+    cells = mesh.locate(np.array([[10.0, 1.0, 0.0], [1.5, 1.0, 0.0], [-5.0, -5.0, 0.0], [1.5, 1.0, 3.0]]))
+    assert cells[1] >= 0 and cells[[0, 2, 3]].tolist() == [-1, -1, -1]  # outside, outside, above the floor
