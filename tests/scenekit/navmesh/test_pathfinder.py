@@ -182,3 +182,19 @@ def test_coarse_nodes_the_goal_sees_within_the_seed_radius_get_their_exact_dista
     offsets = finder.cell_uv[seeded] - goal_uv
     assert (offsets[:, 0] > SEED_RADIUS - 1).any() and (offsets[:, 0] < 4 - SEED_RADIUS).any()  # both ends of i
     np.testing.assert_allclose(values[seeded], flat[flat <= SEED_RADIUS] * CELL, rtol=1e-12)
+
+
+def test_every_segment_in_open_space_is_in_line_of_sight(open_grid):
+    """Sampled under a cell apart, consecutive samples are the same or linked cells, whatever the
+    segment's length and direction (a coarser sampling skips cells and reports walls that are not there)."""
+    from scenekit.navmesh.geodesic import line_of_sight
+
+    finder, index = open_grid
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0.01, 39.99, size=(400, 2))
+    b = a + rng.uniform(-3.0, 3.0, size=(400, 2))
+    b = np.clip(b, 0.01, 39.99)
+    cells_a = index[0, a[:, 1].astype(int), a[:, 0].astype(int)]
+    cells_b = index[0, b[:, 1].astype(int), b[:, 0].astype(int)]
+    visible = line_of_sight(finder.cell_index, finder.padded_links, finder.padded_z, a, cells_a, b, cells_b)
+    assert visible.all()
