@@ -425,3 +425,19 @@ def test_the_geodesic_over_a_corrugated_floor_follows_its_ups_and_downs():
     a, b = np.array([0.5, 0.75, 0.0]), np.array([3.5, 0.75, 0.0])
     ratio = mesh.geodesic_distance(a, b) / 3.0
     assert 1.01 < ratio < 1.1  # the mesh's own surface is ~9 % longer than flat
+
+
+@pytest.mark.parametrize("cells", [1.0, 2.0, 3.5, 7.25])
+def test_the_surface_length_of_a_short_segment_up_a_ramp_is_its_slope_length(cells):
+    """On a plane the floor between cell centers is linear, so a segment's surface length is exact:
+    its horizontal length times sqrt(1 + slope^2), however few samples a short segment gets."""
+    rise = 1.0
+    ramp = (np.array([[0, 0, 0], [3, 0, rise], [3, 2, rise], [0, 2, 0]], float), np.array([[0, 1, 2], [0, 2, 3]]))
+    mesh = build(ramp, name="ramp")
+    finder = mesh._finder
+    start = np.array([0.8, 1.0, 0.8 * rise / 3])
+    end = start + [cells * mesh.cell_size, 0.0, cells * mesh.cell_size * rise / 3]
+    uv = (np.array([start[:2], end[:2]]) - mesh.origin) / mesh.cell_size
+    ends = np.array([mesh.locate(start), mesh.locate(end)])
+    got = geodesic.surface_length(finder.cell_index, finder.padded_links, finder.padded_z, uv, ends, mesh.cell_size)
+    assert got == pytest.approx(cells * mesh.cell_size * np.hypot(1.0, rise / 3), rel=1e-6)
