@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from policies.config import RunConfig, merge, preset_defaults
+from policies.config import RunConfig, TrainConfig, merge, preset_defaults
 from policies.envs.fake import FakeNavVecEnv
 from policies.train import run_training
 from tests.meshes import room_boxes as room
@@ -13,6 +13,21 @@ from tests.meshes import write_boxes
 
 TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 DEPTH_SIZE = 40
+
+
+def tiny_train_config(out_dir, total_steps: int = 64, num_envs: int = 4, steps: int = 8, **overrides) -> TrainConfig:
+    """The TrainConfig of a tiny run on the fake env: TINY_MODEL, ``steps`` per env and update, no console log."""
+    return TrainConfig.from_dict(
+        {
+            "total_steps": total_steps,
+            "num_envs": num_envs,
+            "out_dir": str(out_dir),
+            "log_interval": 0,
+            "ppo": {"num_steps_per_env": steps},
+            "model": TINY_MODEL,
+            **overrides,
+        }
+    )
 
 
 def write_room(folder: Path) -> Path:

@@ -278,21 +278,12 @@ class FrameStubEnv(StubEnv):
 def test_a_checkpoint_policy_acts_deterministically_from_its_weights(monkeypatch, tmp_path):
     """kind "checkpoint" loads the run's network (model fields, augment, depth size) and starts each
     episode from a fresh recurrent state: the same episode gives the same actions, episode after episode."""
-    from policies.config import TrainConfig
     from policies.envs.fake import FakeNavVecEnv
     from policies.train import checkpoint_path, train
+    from tests.policies.tiny_runs import TINY_MODEL as model
+    from tests.policies.tiny_runs import tiny_train_config
 
-    model = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
-    cfg = TrainConfig.from_dict(
-        {
-            "total_steps": 32,
-            "num_envs": 4,
-            "out_dir": str(tmp_path / "run"),
-            "log_interval": 0,
-            "ppo": {"num_steps_per_env": 8},
-            "model": model,
-        }
-    )
+    cfg = tiny_train_config(tmp_path / "run", total_steps=32)
     train(FakeNavVecEnv(4, 40, 40, max_episode_length=6), cfg)
     spec = PolicySpec("checkpoint", checkpoint=str(checkpoint_path(cfg.out_dir, 1)), model=model, depth_size=40)
     monkeypatch.setattr("policies.envs.NavEnv", FrameStubEnv)

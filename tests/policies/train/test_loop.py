@@ -11,25 +11,15 @@ from policies.envs.fake import FakeNavVecEnv
 from policies.errors import ConfigError
 from policies.train import TrainingError, build_runner
 from policies.train.loop import PhaseThreads
+from tests.policies.tiny_runs import tiny_train_config
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/policies/conftest.py
 
-TINY_MODEL = {"preset": "cpu", "encoder_width": 8, "visual_features": 16, "rnn_hidden_dim": 16}
 SIZE = 40
 
 
 def tiny_config(tmp_path, **overrides):
-    return TrainConfig.from_dict(
-        {
-            "total_steps": 64,
-            "num_envs": 4,
-            "out_dir": str(tmp_path / "run"),
-            "log_interval": 0,
-            "ppo": {"num_steps_per_env": 8},
-            "model": TINY_MODEL,
-            **overrides,
-        }
-    )
+    return tiny_train_config(tmp_path / "run", **overrides)
 
 
 def test_each_update_logs_its_own_times_and_the_diagnostics_under_their_tags(tmp_path):
