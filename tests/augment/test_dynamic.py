@@ -78,3 +78,8 @@ def test_a_bad_step_names_the_schedule_that_got_it(schedule):
     name = type(schedule).__name__
     with pytest.raises(AugmentError, match=rf"^{name}\.at step: expected an integer >= 0 \(training steps\), got -1$"):
         schedule.at(-1)
+
+
+def test_a_bad_ramp_start_names_the_field():
+    with pytest.raises(AugmentError, match=r"^Linear start: expected an integer >= 0 \(pedestrians\), got -2$"):
+        Linear(-2, 3, 0, 10)

@@ -329,3 +329,12 @@ def test_a_cutout_thinner_than_a_pixel_and_a_half_is_one_pixel_wide():
     cutout = Cutout(scale=(0.001, 0.001), ratio=(10.0, 10.0))
     _, _, rect_h, rect_w = cutout.sample(16, 32, 32, "cpu", generator(0))
     assert rect_w.tolist() == [1] * 16 and rect_h.tolist() == [3] * 16
+
+
+def test_crop_returns_a_contiguous_nchw_batch_even_from_a_channels_last_one():
+    frames = torch.rand(2, 3, 20, 20).to(memory_format=torch.channels_last)
+    for training in (True, False):
+        crop = Crop()
+        crop.train(training)
+        out = crop(frames, generator=generator(0))
+        assert out.is_contiguous() and not out.is_contiguous(memory_format=torch.channels_last)

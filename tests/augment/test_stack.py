@@ -174,3 +174,11 @@ def test_the_refusals_of_unwritable_operators_name_the_operator_and_the_reason()
         AugmentStack(image=Compose([Compose([Crop()])]))
     assert caught.value.part == "Compose"
     assert "'Compose' cannot be written as a spec operator\n" in str(caught.value)
+
+
+@pytest.mark.parametrize("spec, name", [("crop+crop", "crop"), ("cutout+crop+cutout:0.1-0.2", "cutout")])
+def test_a_repeated_operator_is_named_as_the_repeat(spec, name):
+    """The problem text itself, not the list of valid operators (which also says "at most once")."""
+    with pytest.raises(AugmentSpecError) as caught:
+        parse_stack(spec)
+    assert f" repeats {name!r}; each operator may appear at most once\n" in str(caught.value)

@@ -178,3 +178,20 @@ def test_stepping_before_reset_names_the_call_to_make():
     crowd._ready = False
     with pytest.raises(CrowdError, match=r"^OrcaCrowd\.step: call reset\(rng, agent_start\) first$"):
         crowd.step(0.1)
+
+
+def test_orca_settings_check_and_keep_their_values():
+    assert OrcaSettings(max_speed=1).max_speed == 1.0 and isinstance(OrcaSettings(max_speed=1).max_speed, float)
+    with pytest.raises(CrowdError, match=r"OrcaSettings\.max_speed"):
+        OrcaSettings(max_speed=0.0)
+    with pytest.raises(CrowdError, match=r"OrcaSettings\.backoff_angle_deg"):
+        OrcaSettings(backoff_angle_deg=0.0)  # a stop at any turn: refused (the range is open at 0)
+    assert OrcaSettings(backoff_angle_deg=180.0).backoff_angle_deg == 180.0
+
+
+def test_a_robot_start_off_the_navmesh_is_refused_naming_it(apartment):
+    navmesh, rectangles = apartment
+    with pytest.raises(
+        CrowdError, match=r"^OrcaCrowd\.reset: agent_start \[50.0, 50.0, 0.0\] is not navigable; pass island=$"
+    ):
+        OrcaCrowd(navmesh, 2).reset(np.random.default_rng(0), np.array([50.0, 50.0, 0.0]), obstacles=rectangles)
