@@ -221,3 +221,15 @@ def test_validate_episodes_quotes_the_first_few_problems_and_counts_the_rest(two
 def test_equal_shortest_and_longest_geodesics_are_refused():
     with pytest.raises(EpisodeError, match=r"need min_geodesic < max_geodesic, got 3.0, 3.0"):
         EpisodeSettings(min_geodesic=3.0, max_geodesic=3.0)
+
+
+def test_no_big_enough_island_lists_every_islands_radius_to_the_centimetre(two_rooms):
+    radii = [round(i.radius_m, 2) for i in two_rooms.islands]
+    assert any(round(i.radius_m, 3) != round(i.radius_m, 2) for i in two_rooms.islands)
+    with pytest.raises(EpisodeError) as caught:
+        generate_episodes(two_rooms, "rooms.glb", 2, np.random.default_rng(0), EpisodeSettings(min_island_radius=50.0))
+    assert str(caught.value) == f"scene 'rooms.glb': no island with radius >= 50.0 m (islands: {radii})"
+
+
+def test_an_island_radius_of_zero_admits_every_island():
+    assert EpisodeSettings(min_island_radius=0.0).min_island_radius == 0.0
