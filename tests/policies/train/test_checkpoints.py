@@ -129,3 +129,58 @@ def test_corrupt_files_set_aside_twice_get_numbered_names(tmp_path):
         names += [p.name for p in set_aside_after(out, start)]
     assert names == ["model_0002.pt.corrupt", "model_0002.pt.corrupt2", "model_0002.pt.corrupt3"]
     assert sorted(p.name for p in (out / "checkpoints").iterdir()) == ["model_0001.pt", *names]
+
+
+def test_only_numbered_checkpoint_files_count(tmp_path):
+    out = tmp_path / "run"
+    for name in ("model_0002.pt", "model_0010.pt", "model_best.pt", "model_0003.pt.corrupt", "model_0004.txt"):
+        checkpoint(out / "checkpoints" / name)
+    assert [p.name for p in checkpoints.checkpoints(out)] == ["model_0002.pt", "model_0010.pt"]
+
+
+def test_a_run_folder_with_checkpoints_and_no_resume_names_the_newest_and_the_ways_out(tmp_path):
+    from policies.errors import ConfigError
+
+    out = tmp_path / "run"
+    checkpoint(out / "checkpoints" / "model_0001.pt")
+    checkpoint(out / "checkpoints" / "model_0002.pt")
+    with pytest.raises(ConfigError) as caught:
+        resume_checkpoint(out, False)
+    assert str(caught.value) == (
+        f"{out} already holds checkpoints (newest model_0002.pt); add --resume to continue it or pick another --out"
+    )
+
+
+def test_only_corrupt_checkpoints_are_each_named_with_the_way_out(tmp_path):
+    out = tmp_path / "run"
+    for name in ("model_0001.pt", "model_0002.pt"):
+        spoil(out / "checkpoints" / name, "empty")
+    with pytest.raises(CheckpointError) as caught:
+        resume_checkpoint(out, True)
+    folder = out / "checkpoints"
+    reason = "corrupt or unreadable checkpoint (the file is empty or ends early)"
+    assert str(caught.value) == (
+        f"--resume: no readable checkpoint in {folder}: {folder / 'model_0002.pt'}: {reason}; "
+        f"{folder / 'model_0001.pt'}: {reason}; move them away to train this run folder afresh"
+    )
+
+
+def test_an_os_error_without_a_system_message_keeps_its_own(tmp_path, monkeypatch):
+    path = checkpoint(tmp_path / "model_0001.pt")
+
+    def failing(*args, **kwargs):
+        raise OSError("the network share went away")
+
+    monkeypatch.setattr(torch, "load", failing)
+    with pytest.raises(CheckpointError, match=r"checkpoint \(the network share went away\)$"):
+        read_checkpoint(path)
+
+
+def test_a_writer_of_another_user_counts_as_alive(monkeypatch):
+    import os
+
+    def denied(pid, signal):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(os, "kill", denied)
+    assert checkpoints._process_alive(12345) is True
