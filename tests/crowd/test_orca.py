@@ -195,3 +195,18 @@ def test_a_robot_start_off_the_navmesh_is_refused_naming_it(apartment):
         CrowdError, match=r"^OrcaCrowd\.reset: agent_start \[50.0, 50.0, 0.0\] is not navigable; pass island=$"
     ):
         OrcaCrowd(navmesh, 2).reset(np.random.default_rng(0), np.array([50.0, 50.0, 0.0]), obstacles=rectangles)
+
+
+def test_pedestrians_walking_a_ramp_stand_on_its_floor():
+    """Heights follow the floor under each pedestrian (the nearest cell of its column), not a level."""
+    from tests.meshes import scene_of
+
+    rise = 1.0
+    ramp = (np.array([[0, 0, 0], [6, 0, rise], [6, 4, rise], [0, 4, 0]], float), np.array([[0, 1, 2], [0, 2, 3]]))
+    navmesh = build_navmesh(scene_of(ramp, name="ramp"))
+    crowd = OrcaCrowd(navmesh, 3)
+    crowd.reset(np.random.default_rng(0), np.array([1.0, 2.0, 1.0 / 6]), 0, obstacles=np.zeros((0, 4)))
+    for _ in range(30):
+        crowd.step(0.1, (1.0, 2.0))
+        xyz = crowd.positions
+        np.testing.assert_allclose(xyz[:, 2], xyz[:, 0] * rise / 6, atol=0.03)
