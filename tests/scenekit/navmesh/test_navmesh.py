@@ -533,3 +533,18 @@ def test_the_build_stats_count_the_grids_columns_and_locate_says_minus_one_off_t
     assert mesh.stats["columns"] == nx * ny and nx != ny
     cells = mesh.locate(np.array([[10.0, 1.0, 0.0], [1.5, 1.0, 0.0], [-5.0, -5.0, 0.0], [1.5, 1.0, 3.0]]))
     assert cells[1] >= 0 and cells[[0, 2, 3]].tolist() == [-1, -1, -1]  # outside, outside, above the floor
+
+
+def test_settings_given_as_a_dict_are_refused_with_the_way_to_build_them():
+    scene = scene_of(quad(0, 0, 3, 2), name="dict_settings")
+    with pytest.raises(NavMeshError, match=r"; build one with NavMeshSettings\.from_dict\(\.\.\.\)"):
+        build_navmesh(scene, {"cell_size": 0.05})
+
+
+def test_island_labels_are_int64_and_a_bad_query_point_names_the_query():
+    mesh = build_navmesh(scene_of(quad(0, 0, 3, 2), name="labels"))
+    assert mesh.cell_island.dtype == np.int64
+    good = mesh.snap([1.5, 1.0, 0.0])
+    for a, b in ((good, np.zeros((2, 3))), (np.zeros((2, 3)), good)):
+        with pytest.raises(NavMeshError, match=r"^geodesic_distance: expects one point of shape \(3,\)"):
+            mesh.geodesic_distance(a, b)
