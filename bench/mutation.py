@@ -10,10 +10,10 @@ they all pass, and counts as surviving too when no selected test reaches the mut
 ``mutation_kill_rate`` over every checked mutant of the modules run. Surviving mutants (their diffs)
 are written to ``<survivors-dir>/<module>.txt``; ``docs/mutation.md`` says what each one means.
 
-mutmut runs each mutant through a trampoline in its own copy, and some mutants never take effect there
-(e.g. in a ``@staticmethod`` that another library calls): the tests pass because they ran the original
-code. So every mutant mutmut reports undetected is then *applied to the source text* of a clean copy
-and the module's tests are run on it directly; one they fail on counts as killed, and
+mutmut's own run can report a mutant undetected that the mapped tests do fail on (seen for a
+``@staticmethod`` that rsl-rl calls; mutmut picks the tests per mutant from its record of which tests
+reach which function). So every mutant mutmut reports undetected is then *applied to the source text*
+of a clean copy and the module's tests are run on it directly; one they fail on counts as killed, and
 ``mutation_tool_missed_<module>`` says how many there were. A survivor whose diff cannot be placed
 in the source (it matches no single place) stays undetected.
 
@@ -60,6 +60,8 @@ MUTMUT_VERSION = "3.8.1"  # the pin of the ``mutation`` extra; the mutant sampli
 
 #: mutmut exit status -> outcome (mutmut.stats.status_by_exit_code's names).
 DETECTED = {"killed", "timeout", "segfault", "caught by type check"}
+#: The outcome of an undetected mutant that the tests kill once its diff is applied to the source text.
+KILLED_WHEN_APPLIED = "killed when applied to the source (mutmut's run missed it)"
 UNDETECTED = {"survived", "no tests", "suspicious"}
 
 
@@ -330,23 +332,22 @@ def run_module(name: str, args: argparse.Namespace) -> dict[str, int]:
         generated = mutant_names(workspace, target)
         wanted = selected or generated
         status = {mutant: results.get(mutant, "not checked") for mutant in wanted}
-        missed = 0
         undetected = sorted(mutant for mutant, outcome in status.items() if outcome in UNDETECTED)
         if undetected and run_tests(workspace, target, root / "clean.log") == 0:  # a failing suite confirms nothing
             for mutant in undetected:
                 if killed_when_applied(workspace, target, show(workspace, mutant), root / "applied.log"):
-                    status[mutant], missed = "killed when applied to the source (mutmut's run missed it)", missed + 1
+                    status[mutant] = KILLED_WHEN_APPLIED
         survivors = sorted(mutant for mutant, outcome in status.items() if outcome in UNDETECTED)
         write_survivors(name, workspace, survivors, status, args)
         counts = {
             "mutants": len(generated),
             "sampled": len(wanted),
-            "checked": sum(outcome in DETECTED | UNDETECTED for outcome in status.values()) + missed,
-            "killed": sum(outcome in DETECTED for outcome in status.values()) + missed,
+            "checked": sum(outcome in DETECTED | UNDETECTED | {KILLED_WHEN_APPLIED} for outcome in status.values()),
+            "killed": sum(outcome in DETECTED | {KILLED_WHEN_APPLIED} for outcome in status.values()),
             "survived": sum(outcome in ("survived", "suspicious") for outcome in status.values()),
             "no_tests": sum(outcome == "no tests" for outcome in status.values()),
             "timeout": sum(outcome == "timeout" for outcome in status.values()),
-            "tool_missed": missed,
+            "tool_missed": sum(outcome == KILLED_WHEN_APPLIED for outcome in status.values()),
             "finished": int(code is not None),
         }
         if args.keep:

@@ -220,8 +220,8 @@ def rasterize_triangles(
             )
         )
         start = stop
-    if not pieces:  # no triangles: no fragments (column, low, high, high z, walkable, underside, center z)
-        pieces = [(np.zeros(0, dtype=np.int64),) * 3 + (np.zeros(0),) + (np.zeros(0, dtype=bool),) * 2 + (np.zeros(0),)]
+    if not pieces:  # no triangles, no fragments: _merge_spans returns the empty heightfield
+        return _merge_spans(*(np.zeros(0, dtype=np.int64),) * 7, max_climb, underside_tolerance)
     return _merge_spans(*(np.concatenate(parts) for parts in zip(*pieces)), max_climb, underside_tolerance)
 
 
