@@ -148,6 +148,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="environment steps before the learned stop is on (default: the preset's)",
     )
     p.add_argument(
+        "--stop-box-warmup",
+        type=_steps("stop_box_warmup_steps"),
+        help="beyond the paper: environment steps before the velocities' stop box ends episodes "
+        "(until then it drives slowly; default: the preset's, 0)",
+    )
+    p.add_argument(
         "--checkpoint-every", type=_integer("checkpoint_every"), help="updates between checkpoints (cpu 10, paper 50)"
     )
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
@@ -268,6 +274,7 @@ def run_config_of(args: argparse.Namespace):
         "device": args.device,
         "checkpoint_every": args.checkpoint_every,
         "stop_warmup_steps": getattr(args, "stop_warmup", None),
+        "stop_box_warmup_steps": getattr(args, "stop_box_warmup", None),
     }
     overrides = {k: v for k, v in flags.items() if v is not None}
     overrides["train"] = {k: v for k, v in train.items() if v is not None}

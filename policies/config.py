@@ -94,6 +94,7 @@ INT_RANGES = {
     "checkpoint_every": (1, 10**9),
     "log_interval": (0, 10**9),
     "stop_warmup_steps": (0, MAX_STEPS),
+    "stop_box_warmup_steps": (0, MAX_STEPS),
     # PPOConfig
     "num_learning_epochs": (1, 10**4),
     "num_mini_batches": (1, 1024),
@@ -356,6 +357,11 @@ class TrainConfig:
         stops only through the velocities' box, as the paper's), so it is not learned while the
         value of going on is still negative (an untrained agent pays the backward / collision
         penalties, and stopping at once would then look best).
+    stop_box_warmup_steps : the environment steps before the velocities' stop box ends an episode,
+        in [0, 1e12], default 0 (the paper: from the start). Until then an action inside the box
+        drives slowly (``NavEnv.set_stop_enabled``), so no episode ends by a stop and none succeeds.
+        Beyond the paper: a guard against the early collapse into stopping at once
+        (results/learning/learning_rate.md, run L), which the same argument explains for the paper's head.
     ppo, model : :class:`PPOConfig`, :class:`ModelConfig`.
     """
 
@@ -367,12 +373,21 @@ class TrainConfig:
     device: str = "cpu"
     log_interval: int = 10
     stop_warmup_steps: int = 0
+    stop_box_warmup_steps: int = 0
     ppo: PPOConfig = field(default_factory=PPOConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
 
     def __post_init__(self) -> None:
         _check_types(self)
-        for name in ("total_steps", "num_envs", "checkpoint_every", "seed", "log_interval", "stop_warmup_steps"):
+        for name in (
+            "total_steps",
+            "num_envs",
+            "checkpoint_every",
+            "seed",
+            "log_interval",
+            "stop_warmup_steps",
+            "stop_box_warmup_steps",
+        ):
             _check_range(self, name)
         _expect(self, "out_dir", bool(self.out_dir), "a folder name")
         _expect(self, "device", re.fullmatch(r"cpu|cuda(:\d+)?", self.device) is not None, "'cpu', 'cuda' or 'cuda:N'")

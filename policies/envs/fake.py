@@ -81,6 +81,7 @@ class FakeNavVecEnv(VecEnv):
             "seed": seed,
         }
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
+        self.stop_enabled = True
         self.episode_length_buf = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self.goal_distance = torch.empty(num_envs, device=self.device)
         self.goal_heading = torch.empty(num_envs, device=self.device)
@@ -88,6 +89,11 @@ class FakeNavVecEnv(VecEnv):
         everyone = torch.ones(num_envs, dtype=torch.bool, device=self.device)
         self._restart(everyone)
         self._obs = self._observe()
+
+    def set_stop_enabled(self, enabled: bool) -> None:
+        """Record ``enabled`` in :attr:`stop_enabled` (this env has no stop action; NavEnv's knob, for
+        the training stop warm-up's calls)."""
+        self.stop_enabled = bool(enabled)
 
     def get_observations(self) -> TensorDict:
         """The current observations (see module docstring)."""

@@ -32,7 +32,8 @@ class NavEnv:
     drives backwards) and angular velocity x ``robot.max_angular_speed`` (90 deg/s, counter-clockwise),
     held for ``step_seconds`` (0.1 s) as an exact unicycle arc. Both |values| below
     ``stop_threshold`` (0.1, strictly) is the stop action: the agent does not move and the episode
-    ends. Motion slides along the static scene (:mod:`policies.envs.world`).
+    ends (unless :meth:`set_stop_enabled` turned the stop off: a training warm-up, when such an
+    action drives slowly like any other). Motion slides along the static scene (:mod:`policies.envs.world`).
 
     Observations (dict of numpy arrays, as :mod:`policies.envs.fake`)
     ----------------------------------------------------------------
@@ -111,6 +112,7 @@ class NavEnv:
         self.config = c = config
         self.task = make_task(c.task, c.task_settings, c.robot)
         self._pedestrians = self.task.default_pedestrians if c.pedestrians is None else int(c.pedestrians)
+        self._stop_enabled = True
         self._view = c.depth  # what the camera sees (the render's settings, and the objects' view culling)
         if c.camera == "challenge":
             from policies.envs.challenge import CHALLENGE_CAMERA
@@ -185,6 +187,20 @@ class NavEnv:
         if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not low <= count <= high:
             raise NavEnvError(f"set_pedestrian_count: expected an int in [{low}, {high}], got {count!r}")
         self._pedestrians = int(count)
+
+    @property
+    def stop_enabled(self) -> bool:
+        """Whether an action inside the stop box ends the episode (True unless :meth:`set_stop_enabled`)."""
+        return self._stop_enabled
+
+    def set_stop_enabled(self, enabled: bool) -> None:
+        """Turn the stop action on or off from the next step on (a training warm-up's knob,
+        ``TrainConfig.stop_box_warmup_steps``). Off, an action inside the stop box is a slow drive:
+        the agent moves by it, pays the backward penalty for a negative linear value, and the
+        episode goes on (success then needs the stop back on)."""
+        if not isinstance(enabled, (bool, np.bool_)):
+            raise NavEnvError(f"set_stop_enabled: expected True or False, got {enabled!r}")
+        self._stop_enabled = bool(enabled)
 
     @property
     def episode_count(self) -> int:
@@ -344,7 +360,7 @@ class NavEnv:
                 crowd.step(c.step_seconds, self._xy, self._velocity)
             else:
                 crowd.step(c.step_seconds)
-        stopped = abs(linear) < c.stop_threshold and abs(angular) < c.stop_threshold
+        stopped = self._stop_enabled and abs(linear) < c.stop_threshold and abs(angular) < c.stop_threshold
         x0, y0, yaw0 = self._xy[0], self._xy[1], self._yaw
         collided = backward = False
         self._push = None

@@ -263,6 +263,12 @@ class VecNavEnv(VecEnv):
             raise VecNavEnvError(f"VecNavEnv.set_pedestrian_count: expected an int >= 0, got {count!r}")
         self.call("set_pedestrian_count", (int(count),))
 
+    def set_stop_enabled(self, enabled: bool) -> None:
+        """``env.set_stop_enabled(enabled)`` in every env (the stop box ends episodes, or not: a warm-up)."""
+        if not isinstance(enabled, (bool, np.bool_)):
+            raise VecNavEnvError(f"VecNavEnv.set_stop_enabled: expected True or False, got {enabled!r}")
+        self.call("set_stop_enabled", (bool(enabled),))
+
     @property
     def worker_pids(self) -> list[int]:
         """Process id of each worker (empty in-process)."""

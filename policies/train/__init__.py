@@ -21,6 +21,7 @@ _LAZY = {
     "PedestrianCurriculum": "policies.train.callbacks",
     "ProgressBar": "policies.train.callbacks",
     "ProgressLog": "policies.train.callbacks",
+    "StopBoxWarmup": "policies.train.callbacks",
     "TimeLimit": "policies.train.callbacks",
     "TimeLimitReached": "policies.train.callbacks",
     "CHECKPOINT_NAME": "policies.train.checkpoints",

@@ -112,6 +112,39 @@ class PedestrianCurriculum:
         """Nothing to release."""
 
 
+class StopBoxWarmup:
+    """Keeps the training environments' stop box off for the first ``warmup_steps`` environment steps.
+
+    ``TrainConfig.stop_box_warmup_steps``: until then an action inside the box drives slowly and ends
+    nothing (``env.set_stop_enabled(False)``, called at construction when the run starts or resumes
+    inside the warm-up); the first update that reaches ``warmup_steps`` turns it on for good.
+
+    Parameters
+    ----------
+    env : the training VecEnv (needs ``set_stop_enabled`` when ``warmup_steps`` > 0).
+    warmup_steps : environment steps, all processes, >= 0 (0: nothing is ever called).
+    start_step : environment steps already done (resume), all processes.
+    """
+
+    def __init__(self, env, warmup_steps: int, start_step: int = 0) -> None:
+        self.env, self.warmup_steps = env, int(warmup_steps)
+        self.enabled = self.enabled_at(start_step)
+        if not self.enabled:
+            env.set_stop_enabled(False)
+
+    def enabled_at(self, step: int) -> bool:
+        """Whether the stop box ends episodes from environment step ``step`` on."""
+        return int(step) >= self.warmup_steps
+
+    def on_iteration(self, stats: IterationStats) -> None:
+        if not self.enabled and self.enabled_at(stats.env_steps):
+            self.env.set_stop_enabled(True)
+            self.enabled = True
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
 class ProgressLog:
     """Appends one :data:`PROGRESS_COLUMNS` row per update to ``OUT/progress.csv``.
 

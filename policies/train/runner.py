@@ -30,7 +30,14 @@ from policies.envs.scenes import SceneSet, nav_env_config, prepare_scenes, resol
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError
 from policies.models import ImageAugment
-from policies.train.callbacks import PedestrianCurriculum, ProgressBar, ProgressLog, TimeLimit, TimeLimitReached
+from policies.train.callbacks import (
+    PedestrianCurriculum,
+    ProgressBar,
+    ProgressLog,
+    StopBoxWarmup,
+    TimeLimit,
+    TimeLimitReached,
+)
 from policies.train.checkpoints import (
     checkpoint_path,
     latest_checkpoint,
@@ -199,6 +206,7 @@ def run_training(
             bar = ProgressBar(config.train, disable=not progress or max_minutes is not None)  # a budget has its own
             callbacks += [bar, ProgressLog(out, start_iteration, lambda: curriculum.count)]
         callbacks.append(curriculum)
+        callbacks.append(StopBoxWarmup(env, config.train.stop_box_warmup_steps, start_iteration * steps_per_update))
         if max_minutes is not None:
             callbacks.append(TimeLimit(max_minutes, config.train.checkpoint_every, disable=not progress))
         image_augment = stack.image if stack.image.operators else None

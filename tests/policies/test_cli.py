@@ -43,6 +43,7 @@ TRAIN_ERRORS = [
     (["--aux", "cpc"], "ModelConfig.aux: expected comma-separated names of ['inverse_dynamics', 'cpca', 'stop'"),
     (["--stop-prob", "1"], "argument --stop-prob: expected a number in [0, 1), got '1'"),
     (["--stop-warmup=-1"], "argument --stop-warmup: expected a whole number of steps in [0, 1e12]"),
+    (["--stop-box-warmup", "soon"], "argument --stop-box-warmup: expected a whole number of steps in [0, 1e12]"),
     (["--steps", "0"], "argument --steps: expected a whole number of steps in [1, 1e12] (e.g. 5e6), got '0'"),
     (["--steps=-5e6"], "argument --steps: expected a whole number of steps in [1, 1e12]"),
     (["--steps", "many"], "argument --steps: expected a whole number of steps in [1, 1e12]"),
@@ -70,10 +71,12 @@ def test_stop_flags_reach_the_run_config(tmp_path):
     from policies.cli import build_parser, run_config_of
 
     argv = ["train", "--out", str(tmp_path / "r"), "--stop-prob", "0.02", "--stop-warmup", "3e5"]
-    config = run_config_of(build_parser().parse_args(argv))
+    config = run_config_of(build_parser().parse_args([*argv, "--stop-box-warmup", "2e5"]))
     assert (config.train.model.stop_prob, config.train.stop_warmup_steps) == (0.02, 300_000)
+    assert config.train.stop_box_warmup_steps == 200_000
     plain = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r")]))
     assert (plain.train.model.stop_prob, plain.train.stop_warmup_steps) != (0.02, 300_000)
+    assert plain.train.stop_box_warmup_steps == 0  # the paper: the box stops from the start
 
 
 def test_train_needs_an_out_folder_and_a_readable_config(tmp_path, capsys, monkeypatch):

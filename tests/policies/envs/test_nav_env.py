@@ -152,6 +152,27 @@ def test_the_stop_threshold_is_exactly_10_percent(corridor_env):
     assert terminated and info["stopped"]
 
 
+def test_with_the_stop_off_a_box_action_drives_slowly_and_the_episode_goes_on(corridor_env):
+    assert corridor_env.stop_enabled
+    corridor_env.reset(options={"episode": corridor_episode(5.5, 6.0)})
+    run(corridor_env, [[1.0, 0.0]] * 7)  # 0.15 m short of the goal: a stop here would succeed
+    corridor_env.set_stop_enabled(False)
+    try:
+        _, reward, terminated, truncated, info = corridor_env.step([0.05, 0.0])
+        assert not (terminated or truncated) and not info["stopped"]
+        assert info["position"][0] == pytest.approx(5.85 + 0.0025)  # 5% of 0.05 m per step
+        assert reward == pytest.approx(0.0025 - 0.002, abs=1e-4)  # progress - slack, no bonus (field: 5 cm cells)
+        _, reward, terminated, _, info = corridor_env.step([-0.05, 0.05])
+        assert not terminated and info["backward"]
+        assert reward == pytest.approx(-0.0025 - 0.002 - 0.02, abs=1e-4)
+        with pytest.raises(NavEnvError, match="set_stop_enabled: expected True or False, got 1"):
+            corridor_env.set_stop_enabled(1)
+    finally:
+        corridor_env.set_stop_enabled(True)
+    _, reward, terminated, _, info = corridor_env.step([0.0, 0.0])  # on again: the same action stops
+    assert terminated and info["termination"] == "success" and reward == pytest.approx(10.0 - 0.002, abs=1e-6)
+
+
 def test_500_steps_truncate_the_episode(corridor_env):
     corridor_env.reset(options={"episode": corridor_episode(2.0, 6.0)})
     for k in range(1, 501):

@@ -75,6 +75,9 @@ class DummyEnv:
     def set_pedestrian_count(self, count):
         self.pedestrians = count
 
+    def set_stop_enabled(self, enabled):
+        self.stop_enabled = enabled
+
     def pedestrian_count(self):
         return self.pedestrians
 
@@ -253,6 +256,16 @@ def test_call_and_set_pedestrian_count_reach_every_env():
         assert env.call("pedestrian_count", env_indices=[2]) == [9]
         with pytest.raises(VecNavEnvError, match=r"env indices \[3\]"):
             env.call("pedestrian_count", env_indices=[3])
+
+
+def test_set_stop_enabled_reaches_every_env_and_refuses_a_non_bool():
+    with VecNavEnv(DummyFactory(), num_envs=3, num_workers=2) as env:
+        env.set_stop_enabled(False)
+        assert env.get_attr("stop_enabled") == [False, False, False]
+        env.set_stop_enabled(True)
+        assert env.get_attr("stop_enabled") == [True, True, True]
+        with pytest.raises(VecNavEnvError, match="set_stop_enabled: expected True or False, got 0"):
+            env.set_stop_enabled(0)
 
 
 # ----- failures -----

@@ -117,7 +117,15 @@ def test_bad_values_fail_naming_field_value_and_expectation(data, message):
     assert message in str(error.value)
 
 
-TRAIN_INTEGERS = ["total_steps", "num_envs", "seed", "checkpoint_every", "log_interval", "stop_warmup_steps"]
+TRAIN_INTEGERS = [
+    "total_steps",
+    "num_envs",
+    "seed",
+    "checkpoint_every",
+    "log_interval",
+    "stop_warmup_steps",
+    "stop_box_warmup_steps",
+]
 PPO_INTEGERS = ["num_learning_epochs", "num_mini_batches", "num_steps_per_env"]
 
 
