@@ -19,7 +19,9 @@ episodes that ended in that rollout, smoothed over the neighbouring updates), th
 ``<policy>_success`` / ``<policy>_spl`` / ``<policy>_distance_to_goal`` / ``<policy>_collisions``
 for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
 candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
-for selected, last, random, forward; then ``train_env_steps`` and ``train_minutes`` (not with
+for selected, last, random, forward (and ``averaged``: with ``--average-last K`` the average of the K
+newest checkpoints' weights, ``model_XXXX_avgK``, is a val1 candidate too and reported on val2 beside
+them); then ``train_env_steps`` and ``train_minutes`` (not with
 ``--skip-training``). With ``--seeds K`` > 1 each seed trains in ``OUT/seed_<seed>`` one after the
 other (never two at once: they would share the cores) and its lines carry a ``seed<seed>_`` prefix.
 Then, over the seeds: ``val2_selected_success_mean`` / ``_std``, ``val2_selected_spl_mean``,
@@ -57,7 +59,7 @@ from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
 from policies.evaluate.report import plot_learning_curves, read_progress, smooth  # noqa: E402
 from policies.evaluate.run import evaluate, select_checkpoint  # noqa: E402
-from policies.train.checkpoints import latest_checkpoint  # noqa: E402
+from policies.train.checkpoints import average_checkpoints, checkpoints, latest_checkpoint  # noqa: E402
 from policies.train.runner import run_training  # noqa: E402
 
 
@@ -86,6 +88,13 @@ def main() -> int:
         type=int,
         default=6,
         help="checkpoints to select among on val1 for the val2 report (default 6; 0: skip)",
+    )
+    parser.add_argument(
+        "--average-last",
+        type=int,
+        default=0,
+        help="also select among the average of the K newest checkpoints' weights (model_XXXX_avgK) and "
+        "report it on val2 as 'averaged' (default 0: none)",
     )
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
     parser.add_argument(
@@ -134,7 +143,8 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
     """Train (unless ``--skip-training``) and evaluate one seed in ``out``; print its ``prefix``ed lines.
 
     Returns the figures :func:`summarize` averages: ``val2_selected_success`` / ``_spl`` and
-    ``val2_last_success`` (with ``--select``), ``minutes_to_train_success_0.5``, ``train_steps_per_s``.
+    ``val2_last_success`` (with ``--select``; ``val2_averaged_success`` with ``--average-last``),
+    ``minutes_to_train_success_0.5``, ``train_steps_per_s``.
     """
     run = {
         "scenes": args.scenes,
@@ -192,8 +202,14 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
     try:
         report(val1, {"agent": agent(checkpoint), **baselines}, out / "eval", prefix, args.workers, pool)
         print(f"{prefix}agent_checkpoint: {checkpoint.name}")
+        averaged = None
+        if args.average_last:
+            averaged = checkpoint.with_name(f"{checkpoint.stem}_avg{args.average_last}.pt")
+            if not averaged.is_file():
+                averaged = average_checkpoints(out, args.average_last)
+            print(f"{prefix}averaged_checkpoint: {averaged.stem}")
         if args.select > 0:
-            candidates = spread(sorted((out / "checkpoints").glob("model_*.pt")), args.select)
+            candidates = spread(checkpoints(out), args.select) + ([averaged] if averaged else [])
             results = {
                 path.stem: evaluate(
                     agent(path),
@@ -216,14 +232,25 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
             val2 = split_config(args, config, "val2", out / "eval-val2" / "episodes")
             summaries = report(
                 val2,
-                {"selected": agent(out / "checkpoints" / f"{best}.pt"), "last": agent(checkpoint), **baselines},
+                {
+                    "selected": agent(out / "checkpoints" / f"{best}.pt"),
+                    "last": agent(checkpoint),
+                    **({"averaged": agent(averaged)} if averaged else {}),
+                    **baselines,
+                },
                 out / "eval-val2",
                 f"{prefix}val2_",
                 args.workers,
                 pool,
             )
-            for policy, metric in (("selected", "success"), ("selected", "spl"), ("last", "success")):
-                figures[f"val2_{policy}_{metric}"] = summaries[policy]["metrics"][metric]["mean"]
+            for policy, metric in (
+                ("selected", "success"),
+                ("selected", "spl"),
+                ("last", "success"),
+                ("averaged", "success"),
+            ):
+                if policy in summaries:
+                    figures[f"val2_{policy}_{metric}"] = summaries[policy]["metrics"][metric]["mean"]
     finally:
         if pool is not None:
             pool.shutdown()
@@ -235,6 +262,7 @@ SUMMARY = (
     "val2_selected_success",
     "val2_selected_spl",
     "val2_last_success",
+    "val2_averaged_success",
     "minutes_to_train_success_0.5",
     "train_steps_per_s",
 )
@@ -256,6 +284,8 @@ def training_figures(series: dict, threshold: float = 0.5, window: int = 10) -> 
 def summarize(figures: dict[int, dict[str, float]], runs: dict[int, Path], root: Path) -> None:
     """Print the over-seed means (and the selected success's std) and plot every seed's curve."""
     for name in SUMMARY:
+        if name == "val2_averaged_success" and not any(name in f for f in figures.values()):
+            continue  # no --average-last
         values = np.array([f.get(name, math.nan) for f in figures.values()], dtype=np.float64)
         finite = values[np.isfinite(values)]
         mean = float(finite.mean()) if len(finite) else math.nan

@@ -179,7 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument(
                 "--checkpoint",
                 default="auto",
-                help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX",
+                help="in a run folder: auto (selected.json, else newest), latest, selected, model_XXXX "
+                "or model_XXXX_avgK",
             )
             p.add_argument("--out", help="output folder (default RUN/eval/SPLIT-CHECKPOINT)")
             p.add_argument("--plots", type=_integer("plots"), default=4, help="episodes drawn (default 4)")
@@ -195,6 +196,13 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             p.add_argument("target", help="run folder")
             p.add_argument("--on", default="val1", help="split to select on (default val1)")
+            p.add_argument(
+                "--average-last",
+                type=_integer("average_last"),
+                default=0,
+                help="also a candidate: the average of the K newest checkpoints' weights "
+                "(RUN/checkpoints/model_XXXX_avgK.pt; default 0: none)",
+            )
         p.add_argument(
             "--episodes", type=_integer("episodes"), help="episodes generated (default 100; not with --episodes-file)"
         )
@@ -220,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--checkpoint",
         default="auto",
-        help="in a run folder: auto (selected.json, else newest), latest, selected or model_XXXX",
+        help="in a run folder: auto (selected.json, else newest), latest, selected, model_XXXX, model_XXXX_avgK",
     )
 
     from policies.sweep.cli import add_parsers as add_sweep_parsers

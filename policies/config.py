@@ -108,6 +108,7 @@ INT_RANGES = {
     "episodes": (1, 10**6),
     "pedestrians": (0, 100),  # NavEnvConfig.pedestrians' range
     "plots": (0, 10**6),
+    "average_last": (0, 10**6),
     "video": (0, 10**6),
 }
 """Accepted ``[low, high]`` of every integer setting, by field name: checked by the settings'

@@ -20,7 +20,7 @@ from policies.envs.scenes import resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError, UsageError
 from policies.evaluate.episodes import BASELINES
-from policies.train.checkpoints import CHECKPOINT_NAME, checkpoints, latest_checkpoint
+from policies.train.checkpoints import EVALUABLE_NAME, checkpoints, latest_checkpoint
 from scenekit.settings import check_int
 
 __all__ = ["DEFAULT_EPISODES", "EvalRequest", "check_checkpoint", "pick_checkpoint", "read_selected", "resolve_run"]
@@ -43,9 +43,12 @@ def resolve_run(target: str | Path, checkpoint: str | None = "auto"):
     """
     target = Path(target)
     if target.is_file():
-        named = CHECKPOINT_NAME.fullmatch(target.stem) and target.suffix == ".pt"
+        named = EVALUABLE_NAME.fullmatch(target.stem) and target.suffix == ".pt"
         if not named or target.parent.name != "checkpoints":
-            raise UsageError(f"{target}: expected a run folder or a checkpoint file RUN/checkpoints/model_XXXX.pt")
+            raise UsageError(
+                f"{target}: expected a run folder or a checkpoint file RUN/checkpoints/model_XXXX.pt "
+                "(or an averaged model_XXXX_avgK.pt)"
+            )
         run_dir, chosen = target.parent.parent, target
     elif target.is_dir():
         run_dir, chosen = target, None
@@ -88,9 +91,10 @@ class EvalRequest:
     note: str = ""
     sim: str = "kinematic"
     pedestrian_model: str = "paper"
+    average_last: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("episodes", "pedestrians", "seed", "workers", "plots", "video", "depth_size"):
+        for name in ("episodes", "pedestrians", "seed", "workers", "plots", "video", "depth_size", "average_last"):
             if getattr(self, name) is not None or name != "pedestrians":
                 low, high = INT_RANGES[name]
                 check_int("EvalRequest", name, getattr(self, name), low, high, ConfigError)
@@ -130,6 +134,12 @@ class EvalRequest:
                     "episodes are all run; --episodes sets how many are generated without it)"
                 )
             check_episodes_file(args.episodes_file)
+        average_last = (getattr(args, "average_last", None) or 0) if select else 0
+        if average_last and not 2 <= average_last <= len(checkpoints(run_dir)):
+            raise UsageError(
+                f"--average-last {average_last}: expected 0 (none) or 2 to the run's {len(checkpoints(run_dir))} "
+                "checkpoints"
+            )
         if run is not None:  # the last check (torch), before any scene or episode: a corrupt one is named
             for path in checkpoints(run_dir) if select else [checkpoint]:
                 check_checkpoint(path, run)
@@ -170,6 +180,7 @@ class EvalRequest:
             video=0 if select else getattr(args, "video", 0),
             episodes_file=args.episodes_file,
             run_dir=None if run_dir is None else str(run_dir),
+            average_last=average_last,
             checkpoint=None if checkpoint is None else str(checkpoint),
             run=run,
             quiet=args.quiet,
@@ -233,7 +244,7 @@ def read_selected(run_dir: str | Path) -> dict:
     if not isinstance(selected, dict) or not all(isinstance(selected.get(k), str) for k in ("checkpoint", "split")):
         raise UsageError(f"{path}: expected a JSON object with 'checkpoint' and 'split' (policies select writes it)")
     chosen = Path(run_dir) / selected["checkpoint"]
-    if not CHECKPOINT_NAME.fullmatch(chosen.stem) or chosen.parent != Path(run_dir) / "checkpoints":
+    if not EVALUABLE_NAME.fullmatch(chosen.stem) or chosen.parent != Path(run_dir) / "checkpoints":
         raise UsageError(f"{path}: 'checkpoint' {selected['checkpoint']!r} is not checkpoints/model_XXXX.pt")
     if not chosen.is_file():
         raise UsageError(f"{path} names {selected['checkpoint']}, which is missing; run 'policies select' again")
@@ -242,7 +253,7 @@ def read_selected(run_dir: str | Path) -> dict:
 
 def pick_checkpoint(run_dir: str | Path, choice: str = "auto") -> Path:
     """The checkpoint ``choice`` names in a run: "auto" (``selected.json``, else the newest),
-    "latest", "selected" or a name ``model_XXXX``."""
+    "latest", "selected" or a name ``model_XXXX`` (or an averaged ``model_XXXX_avgK``)."""
     run_dir = Path(run_dir)
     selected = run_dir / "selected.json"
     if choice in ("auto", "selected") and selected.is_file():
@@ -255,7 +266,7 @@ def pick_checkpoint(run_dir: str | Path, choice: str = "auto") -> Path:
             raise UsageError(f"{run_dir}: no checkpoints (checkpoints/model_XXXX.pt)")
         return latest
     path = run_dir / "checkpoints" / f"{Path(choice).stem}.pt"
-    if not CHECKPOINT_NAME.fullmatch(Path(choice).stem) or not path.is_file():
+    if not EVALUABLE_NAME.fullmatch(Path(choice).stem) or not path.is_file():
         found = sorted(p.stem for p in (run_dir / "checkpoints").glob("model_*.pt"))
         raise UsageError(f"--checkpoint {choice!r}: valid are auto, latest, selected or one of {found}")
     return path

@@ -38,7 +38,8 @@ from policies.errors import ConfigError
 from policies.evaluate.episodes import PolicySpec, evaluation_pool, run_all
 from policies.evaluate.report import write_metrics_markdown
 from policies.evaluate.request import EvalRequest
-from policies.train.checkpoints import CHECKPOINT_NAME
+from policies.train.checkpoints import AVERAGED_NAME, average_checkpoints, checkpoint_iteration
+from policies.train.checkpoints import checkpoints as training_checkpoints
 
 TRAJECTORY_KEYS = ("agent_xy", "goal_xy", "pedestrian_xy")
 NON_METRICS = ("index", "episode_id", "scene_id", "termination", "seed", "video", *TRAJECTORY_KEYS)
@@ -220,7 +221,7 @@ def _spec(request: EvalRequest, checkpoint: str | None) -> PolicySpec:
 def _details(request: EvalRequest, checkpoint: str | None, scenes) -> dict:
     details = {"split": request.split, "scenes": scenes.label, "scene_ids": ", ".join(scenes.scene_ids)}
     if checkpoint is not None:
-        iteration = int(CHECKPOINT_NAME.fullmatch(Path(checkpoint).stem).group(1))
+        iteration = checkpoint_iteration(checkpoint)
         train = request.run.train
         details.update(
             run=request.run_dir,
@@ -228,6 +229,9 @@ def _details(request: EvalRequest, checkpoint: str | None, scenes) -> dict:
             augment=request.run.augment,
             env_steps=iteration * train.ppo.num_steps_per_env * train.num_envs * _world_size(request),
         )
+        averaged = AVERAGED_NAME.fullmatch(Path(checkpoint).stem)
+        if averaged:
+            details["averaged_checkpoints"] = int(averaged.group(2))
     return details
 
 
@@ -280,12 +284,18 @@ def run_evaluation(request: EvalRequest) -> dict:
 def run_selection(request: EvalRequest) -> dict:
     """Evaluate every checkpoint of the run on ``request.split``; write and return ``selected.json``.
 
-    A checkpoint already evaluated on the same episodes, task, pedestrians and seed is not run again.
+    With ``request.average_last`` K > 0 the candidates include the average of the K newest
+    checkpoints' weights (``model_XXXX_avgK.pt``, :func:`~policies.train.checkpoints.average_checkpoints`,
+    written unless it is there); on a tie with ``model_XXXX`` it is the one selected. A checkpoint
+    already evaluated on the same episodes, task, pedestrians and seed is not run again.
     """
     scenes, env_config = _prepare(request)
     sha = file_sha256(env_config.episodes)
     run_dir = Path(request.run_dir)
-    checkpoints = sorted((run_dir / "checkpoints").glob("model_*.pt"))
+    checkpoints = training_checkpoints(run_dir)
+    if request.average_last:
+        averaged = checkpoints[-1].with_name(f"{checkpoints[-1].stem}_avg{request.average_last}.pt")
+        checkpoints.append(averaged if averaged.is_file() else average_checkpoints(run_dir, request.average_last))
     pool = evaluation_pool(request.workers)
     try:
         results = {

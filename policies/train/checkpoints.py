@@ -5,6 +5,11 @@
 file is read (torch imported there only): a corrupt or foreign file raises
 :class:`policies.errors.CheckpointError` naming it. A resumed run skips corrupt checkpoints
 (:func:`resume_checkpoint`) and keeps them under another name (:func:`set_aside_after`).
+
+``OUT/checkpoints/model_XXXX_avgK.pt`` (:func:`average_checkpoints`) is the uniform average of the
+weights of the K newest checkpoints up to ``model_XXXX``: a policy to evaluate and select like the
+others (:data:`EVALUABLE_NAME`), never one to resume from (:func:`checkpoints` lists training
+checkpoints only).
 """
 
 from __future__ import annotations
@@ -18,8 +23,12 @@ from pathlib import Path
 from policies.errors import CheckpointError, ConfigError
 
 __all__ = [
+    "AVERAGED_NAME",
     "CHECKPOINT_KEYS",
     "CHECKPOINT_NAME",
+    "EVALUABLE_NAME",
+    "average_checkpoints",
+    "checkpoint_iteration",
     "checkpoint_path",
     "checkpoints",
     "latest_checkpoint",
@@ -38,7 +47,13 @@ SET_ASIDE_SUFFIX = ".corrupt"
 CHECKPOINT_NAME = re.compile(r"model_(\d+)")
 """Checkpoint file stems: ``model_XXXX`` (XXXX = completed updates)."""
 
-TEMPORARY_NAME = re.compile(r"\.model_\d+\.pt\.(\d+)\.tmp")
+AVERAGED_NAME = re.compile(r"model_(\d+)_avg(\d+)")
+"""Averaged checkpoint stems: ``model_XXXX_avgK`` (the average of the K checkpoints up to ``model_XXXX``)."""
+
+EVALUABLE_NAME = re.compile(r"model_(\d+)(?:_avg(\d+))?")
+"""Stems evaluation and selection accept: a training checkpoint's or an averaged one's."""
+
+TEMPORARY_NAME = re.compile(r"\.model_\d+(?:_avg\d+)?\.pt\.(\d+)\.tmp")
 """A checkpoint being written: ``.model_XXXX.pt.PID.tmp`` (renamed onto ``model_XXXX.pt`` when complete)."""
 
 
@@ -55,6 +70,81 @@ def checkpoints(out_dir: str | Path) -> list[Path]:
         if (m := CHECKPOINT_NAME.fullmatch(p.stem)) and p.suffix == ".pt"
     ]
     return [path for _, path in sorted(found)]
+
+
+def checkpoint_iteration(path: str | Path) -> int:
+    """The PPO updates XXXX of ``model_XXXX.pt`` or ``model_XXXX_avgK.pt`` (the newest averaged one).
+
+    Raises
+    ------
+    ConfigError
+        The name is neither.
+    """
+    match = EVALUABLE_NAME.fullmatch(Path(path).stem)
+    if match is None or Path(path).suffix != ".pt":
+        raise ConfigError(f"{path}: expected a checkpoint file model_XXXX.pt or model_XXXX_avgK.pt")
+    return int(match.group(1))
+
+
+def average_checkpoints(out_dir: str | Path, last: int) -> Path:
+    """Write the uniform average of the weights of the ``last`` newest checkpoints of a run.
+
+    The file is ``OUT/checkpoints/model_XXXX_avgK.pt`` (XXXX: the newest's updates, K = ``last``):
+    the mean of every floating-point tensor of the actor and critic state dicts, the newest
+    checkpoint's integer tensors, optimizer state and ``iter``, and ``infos["averaged"]`` = the
+    averaged names. Averaging the last checkpoints of one run smooths the checkpoint-to-checkpoint
+    swings of PPO's final policy (weight averaging, as stochastic weight averaging does for SGD);
+    it is a policy to evaluate, not a run state to resume (its optimizer state is the newest one's).
+
+    Raises
+    ------
+    ConfigError
+        ``last`` is not an int >= 2, or the run has fewer checkpoints.
+    CheckpointError
+        A checkpoint is unreadable, or its tensors do not match the newest one's (names, shapes).
+    """
+    import torch
+
+    if isinstance(last, bool) or not isinstance(last, int) or last < 2:
+        raise ConfigError(f"average_checkpoints: expected an int >= 2 (checkpoints to average), got {last!r}")
+    found = checkpoints(out_dir)
+    if last > len(found):
+        raise ConfigError(
+            f"{Path(out_dir) / 'checkpoints'}: {len(found)} checkpoint(s), fewer than the {last} to average"
+        )
+    paths = found[-last:]
+    newest = read_checkpoint(paths[-1])
+    sums = {
+        key: {name: t.double() if torch.is_floating_point(t) else t for name, t in newest[key].items()}
+        for key in ("actor_state_dict", "critic_state_dict")
+    }
+    for path in paths[:-1]:
+        loaded = read_checkpoint(path)
+        for key, total in sums.items():
+            tensors = loaded[key]
+            if tensors.keys() != total.keys():
+                raise CheckpointError(f"{path}: its {key} names other tensors than {paths[-1].name}'s")
+            for name, value in tensors.items():
+                if value.shape != total[name].shape:
+                    raise CheckpointError(
+                        f"{path}: {key}[{name!r}] has shape {tuple(value.shape)}, {paths[-1].name} "
+                        f"{tuple(total[name].shape)}"
+                    )
+                if torch.is_floating_point(value):
+                    total[name] = total[name] + value.double()
+    averaged = dict(newest)
+    for key, total in sums.items():
+        averaged[key] = {
+            name: (value / last).to(newest[key][name].dtype) if torch.is_floating_point(value) else value
+            for name, value in total.items()
+        }
+    infos = newest.get("infos") if isinstance(newest.get("infos"), dict) else {}
+    averaged["infos"] = {**infos, "averaged": [path.stem for path in paths]}
+    target = paths[-1].with_name(f"{paths[-1].stem}_avg{last}.pt")
+    temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    torch.save(averaged, temporary)
+    os.replace(temporary, target)
+    return target
 
 
 def latest_checkpoint(out_dir: str | Path) -> Path | None:

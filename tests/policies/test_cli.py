@@ -3,6 +3,7 @@
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -230,6 +231,48 @@ def test_select_on_val1_then_eval_on_val2_uses_the_selected_checkpoint(run, caps
     assert len(list((folder / "trajectories").glob("*.png"))) == 1
     printed = capsys.readouterr().out
     assert f"using {Path(selected['checkpoint']).name}, selected on val1" in printed and "wrote" in printed
+
+
+def test_select_with_average_last_also_weighs_the_averaged_checkpoint(run, tmp_path, capsys):
+    out = tmp_path / "run"
+    shutil.copytree(run[0], out)
+    newest = latest_checkpoint(out).stem
+    for bad in ("1", "99"):
+        fails_with(
+            capsys,
+            ["select", str(out), "--average-last", bad, "--episodes", "1", "--workers", "0"],
+            f"--average-last {bad}: expected 0 (none) or 2 to the run's",
+        )
+    assert main(["select", str(out), "--average-last", "2", "--episodes", "1", "--workers", "0", "--quiet"]) == 0
+    averaged = out / "checkpoints" / f"{newest}_avg2.pt"
+    assert averaged.is_file() and latest_checkpoint(out).stem == newest  # never a resume point
+    selected = json.loads((out / "selected.json").read_text())
+    assert {c["checkpoint"] for c in selected["candidates"]} == {
+        p.stem for p in (out / "checkpoints").glob("model_*.pt")
+    }
+    metrics = json.loads((out / "eval" / "select-val1" / averaged.stem / "metrics.json").read_text())
+    assert metrics["averaged_checkpoints"] == 2 and metrics["iteration"] == int(newest.split("_")[1])
+    assert (
+        main(
+            [
+                "eval",
+                str(out),
+                "--checkpoint",
+                averaged.stem,
+                "--split",
+                "val2",
+                "--episodes",
+                "1",
+                "--workers",
+                "0",
+                "--quiet",
+            ]
+        )
+        == 0
+    )
+    assert json.loads((out / "eval" / f"val2-{averaged.stem}" / "metrics.json").read_text())["checkpoint"] == str(
+        averaged
+    )
 
 
 def test_baselines_run_on_the_same_episodes_as_the_agent(run, tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.errors import CheckpointError
+from policies.errors import CheckpointError, ConfigError
 from policies.train import checkpoints
 from policies.train.checkpoints import CHECKPOINT_KEYS, read_checkpoint, resume_checkpoint, set_aside_after
 
@@ -184,3 +184,81 @@ def test_a_writer_of_another_user_counts_as_alive(monkeypatch):
 
     monkeypatch.setattr(os, "kill", denied)
     assert checkpoints._process_alive(12345) is True
+
+
+# ----- averaged checkpoints -----
+def weights(path, iteration, scale, shape=(2, 3), extra=None):
+    """A run's checkpoint whose float tensors are ``scale`` everywhere (and a step counter)."""
+    actor = {"w": torch.full(shape, float(scale)), "steps": torch.tensor(iteration)}
+    critic = {"v": torch.full((4,), float(scale), dtype=torch.float64), **(extra or {})}
+    saved = {
+        "actor_state_dict": actor,
+        "critic_state_dict": critic,
+        "optimizer_state_dict": {"lr": iteration},
+        "iter": iteration,
+        "infos": {"env_steps": 10 * iteration},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    torch.save(saved, path)
+    return path
+
+
+def test_the_average_of_the_last_checkpoints_is_their_mean_in_a_file_resume_never_picks(tmp_path):
+    for iteration, scale in ((1, 100.0), (2, 1.0), (3, 2.0), (4, 6.0)):
+        weights(tmp_path / "checkpoints" / f"model_{iteration:04d}.pt", iteration, scale)
+    path = checkpoints.average_checkpoints(tmp_path, 3)
+    assert path == tmp_path / "checkpoints" / "model_0004_avg3.pt"
+    saved = read_checkpoint(path)
+    assert torch.equal(saved["actor_state_dict"]["w"], torch.full((2, 3), 3.0))  # (1 + 2 + 6) / 3
+    assert saved["actor_state_dict"]["w"].dtype == torch.float32
+    assert saved["critic_state_dict"]["v"].dtype == torch.float64 and torch.allclose(
+        saved["critic_state_dict"]["v"], torch.full((4,), 3.0, dtype=torch.float64)
+    )
+    assert int(saved["actor_state_dict"]["steps"]) == 4  # integers: the newest's
+    assert saved["optimizer_state_dict"] == {"lr": 4} and saved["iter"] == 4
+    assert saved["infos"] == {"env_steps": 40, "averaged": ["model_0002", "model_0003", "model_0004"]}
+    assert checkpoints.checkpoints(tmp_path)[-1].name == "model_0004.pt"  # training checkpoints only
+    assert checkpoints.latest_checkpoint(tmp_path).name == "model_0004.pt"
+    assert resume_checkpoint(tmp_path, resume=True).name == "model_0004.pt"
+    assert not [p for p in (tmp_path / "checkpoints").iterdir() if p.name.startswith(".")]
+    assert checkpoints.checkpoint_iteration(path) == 4 and checkpoints.checkpoint_iteration("model_0012.pt") == 12
+
+
+@pytest.mark.parametrize(
+    "last, message",
+    [
+        (1, "expected an int >= 2 \\(checkpoints to average\\), got 1"),
+        (3, "2 checkpoint\\(s\\), fewer than the 3"),
+        (True, "got True"),
+    ],
+)
+def test_averaging_needs_two_to_all_of_the_checkpoints(tmp_path, last, message):
+    for iteration in (1, 2):
+        weights(tmp_path / "checkpoints" / f"model_{iteration:04d}.pt", iteration, 1.0)
+    with pytest.raises(ConfigError, match=message):
+        checkpoints.average_checkpoints(tmp_path, last)
+
+
+@pytest.mark.parametrize(
+    "shape, extra, message",
+    [
+        ((3, 2), None, r"model_0001.pt: actor_state_dict\['w'\] has shape \(3, 2\), model_0002.pt \(2, 3\)"),
+        (
+            (2, 3),
+            {"b": torch.zeros(1)},
+            r"model_0001.pt: its critic_state_dict names other tensors than model_0002.pt's",
+        ),
+    ],
+)
+def test_checkpoints_of_another_model_are_refused_naming_the_file(tmp_path, shape, extra, message):
+    weights(tmp_path / "checkpoints" / "model_0001.pt", 1, 1.0, shape=shape, extra=extra)
+    weights(tmp_path / "checkpoints" / "model_0002.pt", 2, 1.0)
+    with pytest.raises(CheckpointError, match=message):
+        checkpoints.average_checkpoints(tmp_path, 2)
+    assert not (tmp_path / "checkpoints" / "model_0002_avg2.pt").exists()
+
+
+@pytest.mark.parametrize("name", ["model_0003_avg.pt", "model_3_avg2.txt", "policy.pt"])
+def test_checkpoint_iteration_refuses_other_names(name):
+    with pytest.raises(ConfigError, match="expected a checkpoint file model_XXXX.pt or model_XXXX_avgK.pt"):
+        checkpoints.checkpoint_iteration(name)
