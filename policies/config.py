@@ -262,6 +262,11 @@ class ModelConfig:
         ``log_std_scale x`` its parameter, so Adam moves it ``log_std_scale`` times faster than the
         other weights (with the 2.5e-4 rate the std moved from 1.0 to 0.96 in 540k steps even with
         the entropy bonus cut to 0.001: ``results/learning/entropy.md``). Only with ``stop_prob`` 0.
+    min_std : the action std's floor, in [0, 1), default 0 (the paper's head: rsl-rl's clamp at 1e-6).
+        Beyond the paper: the log std is clamped at ``log(min_std)``, so training keeps sampling the
+        stop box near the goal (with a std of ~0.12 a near-goal mean drifting 0.2 out of the box
+        cuts the per-step stop probability to ~0.02% and with it every success and the signal that
+        would pull the mean back: results/learning/guard_and_average.md). Only with ``stop_prob`` 0.
     stop_prob : 0 (the paper's: the agent stops only by velocities inside the stop box) or, beyond the
         paper, the initial probability in (0, 1) of a learned stop action (a stop logit head; the stop
         reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
@@ -292,6 +297,7 @@ class ModelConfig:
     init_std: float | None = None
     action_mean: str | None = None
     log_std_scale: float = 1.0
+    min_std: float = 0.0
     stop_prob: float | None = None
     goal_proximity: float | None = None
     aux: str | None = None
@@ -314,6 +320,8 @@ class ModelConfig:
         _expect(self, "action_mean", self.action_mean in ACTION_MEANS, f"one of {list(ACTION_MEANS)}")
         _expect(self, "stop_prob", 0 <= self.stop_prob < 1, "a number in [0, 1)")
         _expect(self, "log_std_scale", self.log_std_scale > 0, "a number > 0")
+        _expect(self, "min_std", 0 <= self.min_std < 1, "a number in [0, 1)")
+        _expect(self, "min_std", self.min_std == 0 or self.stop_prob == 0, "0 with a stop head (stop_prob > 0)")
         _expect(
             self, "log_std_scale", self.log_std_scale == 1 or self.stop_prob == 0, "1 with a stop head (stop_prob > 0)"
         )

@@ -104,6 +104,7 @@ class DepthLSTMModel(nn.Module):
     init_std : initial action standard deviation (> 0), learned in log space.
     log_std_scale : the log std is this times its parameter (> 0; 1: rsl-rl's Gaussian, the paper's):
         Adam then moves it that many times faster (:class:`policies.models.distributions.ScaledLogStdGaussian`).
+    min_std : the std's floor in [0, 1) (0: rsl-rl's clamp at 1e-6, the paper's head), ``ScaledLogStdGaussian``'s.
     action_mean : "linear" (the head's output is the mean) or "tanh" (the mean stays in [-1, 1]).
     stop_prob : 0 (the paper's: the Gaussian's stop box is the only way to stop) or the initial
         probability, in (0, 1), of a learned stop action (:class:`policies.models.distributions.
@@ -137,6 +138,7 @@ class DepthLSTMModel(nn.Module):
         init_std: float = 1.0,
         action_mean: str = "linear",
         log_std_scale: float = 1.0,
+        min_std: float = 0.0,
         stop_prob: float = 0.0,
         goal_proximity: float = 0.0,
         aux: str = "",
@@ -196,11 +198,15 @@ class DepthLSTMModel(nn.Module):
         self.stop_enabled = True  # False: the stop head neither stops nor learns (stop warm-up)
         if stop_prob > 0 and log_std_scale != 1:
             raise ModelError("log_std_scale must be 1 with a stop head (stop_prob > 0)")
+        if not 0 <= min_std < 1 or (stop_prob > 0 and min_std > 0):
+            raise ModelError(f"min_std must be in [0, 1) and 0 with a stop head (stop_prob > 0), got {min_std}")
         if stop_prob > 0:
             self.stop_head = StopHead(rnn_hidden_dim)
             self.distribution = GaussianStopDistribution(output_dim, init_std=init_std)
-        elif log_std_scale != 1:
-            self.distribution = ScaledLogStdGaussian(output_dim, init_std=init_std, scale=log_std_scale)
+        elif log_std_scale != 1 or min_std > 0:
+            self.distribution = ScaledLogStdGaussian(
+                output_dim, init_std=init_std, scale=log_std_scale, min_std=min_std
+            )
         else:
             self.distribution = GaussianDistribution(output_dim, init_std=init_std, std_type="log")
         for name, param in self.rnn.rnn.named_parameters():  # DD-PPO: orthogonal LSTM weights, zero biases

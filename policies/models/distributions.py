@@ -42,14 +42,19 @@ class ScaledLogStdGaussian(GaussianDistribution):
 
     Adam moves every parameter by about its learning rate per step, so the scale makes the log std
     learn ``scale`` times faster than the network's weights, whatever the schedule. The parameter
-    starts at ``log(init_std) / scale``; the std's clamp range is rsl-rl's. ``scale = 1`` is rsl-rl's
-    ``GaussianDistribution(std_type="log")`` exactly.
+    starts at ``log(init_std) / scale``; the std's clamp range is rsl-rl's, its floor raised to
+    ``min_std`` when that is > 0 (``ModelConfig.min_std``; below it the std gets no gradient).
+    ``scale = 1``, ``min_std = 0`` is rsl-rl's ``GaussianDistribution(std_type="log")`` exactly.
     """
 
-    def __init__(self, output_dim: int, init_std: float = 1.0, scale: float = 1.0) -> None:
+    def __init__(self, output_dim: int, init_std: float = 1.0, scale: float = 1.0, min_std: float = 0.0) -> None:
         super().__init__(output_dim, init_std=init_std, std_type="log")
         if not scale > 0:
             raise ValueError(f"ScaledLogStdGaussian: scale must be > 0, got {scale}")
+        if not 0 <= min_std < init_std:
+            raise ValueError(f"ScaledLogStdGaussian: min_std must be in [0, init_std {init_std}), got {min_std}")
+        if min_std > 0:
+            self.log_std_range = [max(self.log_std_range[0], math.log(min_std)), self.log_std_range[1]]
         self.scale = float(scale)
         with torch.no_grad():
             self.log_std_param.div_(self.scale)

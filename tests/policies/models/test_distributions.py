@@ -230,3 +230,41 @@ def test_log_std_scale_is_validated_and_reaches_the_model():
     model = DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
     assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 10.0
     assert ModelConfig(preset="cpu").log_std_scale == ModelConfig(preset="paper").log_std_scale == 1.0
+
+
+def test_min_std_is_the_std_floor_and_below_it_the_std_gets_no_gradient():
+    from policies.models.distributions import ScaledLogStdGaussian
+
+    mean = torch.zeros(3, 2)
+    dist = ScaledLogStdGaussian(2, init_std=1.0, scale=10, min_std=0.2)
+    with torch.no_grad():
+        dist.log_std_param.copy_(torch.tensor([math.log(0.1), math.log(0.5)]) / 10)  # one below the floor
+    dist.update(mean)
+    torch.testing.assert_close(dist.std[0], torch.tensor([0.2, 0.5]))
+    dist.entropy.sum().backward()
+    grad = dist.log_std_param.grad
+    assert grad[0] == 0 and grad[1] != 0
+    floorless = ScaledLogStdGaussian(2, init_std=1.0, scale=10)
+    with torch.no_grad():
+        floorless.log_std_param.fill_(math.log(0.1) / 10)
+    floorless.update(mean)
+    torch.testing.assert_close(floorless.std, torch.full((3, 2), 0.1))  # 0: rsl-rl's range only
+    with pytest.raises(ValueError, match=r"min_std must be in \[0, init_std 0.5\), got 0.5"):
+        ScaledLogStdGaussian(2, init_std=0.5, min_std=0.5)
+
+
+def test_min_std_is_validated_and_reaches_the_model():
+    from policies.models.distributions import ScaledLogStdGaussian
+
+    for bad, why in ((1.0, r"in \[0, 1\)"), (-0.1, r"in \[0, 1\)")):
+        with pytest.raises(ConfigError, match=f"min_std: expected a number {why}"):
+            ModelConfig(preset="cpu", min_std=bad)
+    with pytest.raises(ConfigError, match="min_std: expected 0 with a stop head"):
+        ModelConfig(preset="cpu", min_std=0.2, stop_prob=0.01)
+    cfg = ModelConfig(preset="cpu", min_std=0.2, encoder_width=8, visual_features=16, rnn_hidden_dim=16)
+    env = FakeNavVecEnv(2, 40, 40, seed=0)
+    groups = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
+    model = DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
+    assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 1.0
+    assert model.distribution.log_std_range[0] == pytest.approx(math.log(0.2))
+    assert ModelConfig(preset="cpu").min_std == ModelConfig(preset="paper").min_std == 0.0
