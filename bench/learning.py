@@ -21,7 +21,8 @@ for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / `
 candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
 for selected, last, random, forward (and ``averaged``: with ``--average-last K`` the average of the K
 newest checkpoints' weights, ``model_XXXX_avgK``, is a val1 candidate too and reported on val2 beside
-them); then ``train_env_steps`` and ``train_minutes`` (not with
+them; with ``--val2-at-minutes M`` the newest checkpoint written within M minutes of training is
+reported on val2 as ``at_<M>min``); then ``train_env_steps`` and ``train_minutes`` (not with
 ``--skip-training``). With ``--seeds K`` > 1 each seed trains in ``OUT/seed_<seed>`` one after the
 other (never two at once: they would share the cores) and its lines carry a ``seed<seed>_`` prefix.
 Then, over the seeds: ``val2_selected_success_mean`` / ``_std``, ``val2_selected_spl_mean``,
@@ -95,6 +96,15 @@ def main() -> int:
         default=0,
         help="also select among the average of the K newest checkpoints' weights (model_XXXX_avgK) and "
         "report it on val2 as 'averaged' (default 0: none)",
+    )
+    parser.add_argument(
+        "--val2-at-minutes",
+        type=float,
+        action="append",
+        default=[],
+        metavar="M",
+        help="also report on val2 the newest checkpoint written within M wall-clock minutes of training "
+        "(repeatable, e.g. 30 for the issue's ablation column; with --select)",
     )
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
     parser.add_argument(
@@ -230,12 +240,19 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
             print(f"{prefix}selected_checkpoint: {best}")
             print(f"{prefix}selected_env_steps: {steps_at(series, best)}")
             val2 = split_config(args, config, "val2", out / "eval-val2" / "episodes")
+            early = {}
+            for minutes in args.val2_at_minutes:
+                path = checkpoint_at_minutes(series, checkpoints(out), minutes)
+                print(f"{prefix}val2_at_{minutes:g}min_checkpoint: {path.stem if path else 'none'}")
+                if path is not None:
+                    early[minutes] = path
             summaries = report(
                 val2,
                 {
                     "selected": agent(out / "checkpoints" / f"{best}.pt"),
                     "last": agent(checkpoint),
                     **({"averaged": agent(averaged)} if averaged else {}),
+                    **{f"at_{minutes:g}min": agent(path) for minutes, path in early.items()},
                     **baselines,
                 },
                 out / "eval-val2",
@@ -251,6 +268,10 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
             ):
                 if policy in summaries:
                     figures[f"val2_{policy}_{metric}"] = summaries[policy]["metrics"][metric]["mean"]
+            for minutes in early:
+                figures[f"val2_at_{minutes:g}min_success"] = summaries[f"at_{minutes:g}min"]["metrics"]["success"][
+                    "mean"
+                ]
     finally:
         if pool is not None:
             pool.shutdown()
@@ -283,7 +304,8 @@ def training_figures(series: dict, threshold: float = 0.5, window: int = 10) -> 
 
 def summarize(figures: dict[int, dict[str, float]], runs: dict[int, Path], root: Path) -> None:
     """Print the over-seed means (and the selected success's std) and plot every seed's curve."""
-    for name in SUMMARY:
+    early = sorted({k for f in figures.values() for k in f if k.startswith("val2_at_")})
+    for name in (*SUMMARY, *early):
         if name == "val2_averaged_success" and not any(name in f for f in figures.values()):
             continue  # no --average-last
         values = np.array([f.get(name, math.nan) for f in figures.values()], dtype=np.float64)
@@ -338,6 +360,19 @@ def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, 
             print(f"{prefix}{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}", flush=True)
         summaries[name] = summary
     return summaries
+
+
+def checkpoint_at_minutes(series: dict, found: list[Path], minutes: float) -> Path | None:
+    """The newest of ``found`` (``model_XXXX.pt``, sorted) whose update ended within ``minutes`` of
+    the run's wall clock (``progress.csv``'s ``wall_seconds``), or None if none did."""
+    iterations = np.asarray(series["iteration"], dtype=np.float64)
+    seconds = np.asarray(series["wall_seconds"], dtype=np.float64)
+    within = None
+    for path in found:
+        rows = np.flatnonzero(iterations == int(path.stem.split("_")[1]))
+        if len(rows) and seconds[rows[0]] <= minutes * 60:
+            within = path
+    return within
 
 
 def spread(checkpoints: list[Path], count: int) -> list[Path]:
