@@ -60,7 +60,12 @@ from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
 from policies.evaluate.report import plot_learning_curves, read_progress, smooth  # noqa: E402
 from policies.evaluate.run import evaluate, select_checkpoint  # noqa: E402
-from policies.train.checkpoints import average_checkpoints, checkpoints, latest_checkpoint  # noqa: E402
+from policies.train.checkpoints import (  # noqa: E402
+    average_checkpoints,
+    averaged_path,
+    checkpoints,
+    latest_checkpoint,
+)
 from policies.train.runner import run_training  # noqa: E402
 
 
@@ -214,7 +219,7 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
         print(f"{prefix}agent_checkpoint: {checkpoint.name}")
         averaged = None
         if args.average_last:
-            averaged = checkpoint.with_name(f"{checkpoint.stem}_avg{args.average_last}.pt")
+            averaged = averaged_path(checkpoint, args.average_last)
             if not averaged.is_file():
                 averaged = average_checkpoints(out, args.average_last)
             print(f"{prefix}averaged_checkpoint: {averaged.stem}")

@@ -38,7 +38,7 @@ from policies.errors import ConfigError
 from policies.evaluate.episodes import PolicySpec, evaluation_pool, run_all
 from policies.evaluate.report import write_metrics_markdown
 from policies.evaluate.request import EvalRequest
-from policies.train.checkpoints import AVERAGED_NAME, average_checkpoints, checkpoint_iteration
+from policies.train.checkpoints import AVERAGED_NAME, average_checkpoints, averaged_path, checkpoint_iteration
 from policies.train.checkpoints import checkpoints as training_checkpoints
 
 TRAJECTORY_KEYS = ("agent_xy", "goal_xy", "pedestrian_xy")
@@ -294,7 +294,7 @@ def run_selection(request: EvalRequest) -> dict:
     run_dir = Path(request.run_dir)
     checkpoints = training_checkpoints(run_dir)
     if request.average_last:
-        averaged = checkpoints[-1].with_name(f"{checkpoints[-1].stem}_avg{request.average_last}.pt")
+        averaged = averaged_path(checkpoints[-1], request.average_last)
         checkpoints.append(averaged if averaged.is_file() else average_checkpoints(run_dir, request.average_last))
     pool = evaluation_pool(request.workers)
     try:

@@ -28,6 +28,7 @@ __all__ = [
     "CHECKPOINT_NAME",
     "EVALUABLE_NAME",
     "average_checkpoints",
+    "averaged_path",
     "checkpoint_iteration",
     "checkpoint_path",
     "checkpoints",
@@ -86,6 +87,13 @@ def checkpoint_iteration(path: str | Path) -> int:
     return int(match.group(1))
 
 
+def averaged_path(newest: str | Path, last: int) -> Path:
+    """``.../model_XXXX_avgK.pt``: where :func:`average_checkpoints` writes the average of the ``last``
+    = K checkpoints up to ``newest`` (``.../model_XXXX.pt``)."""
+    newest = Path(newest)
+    return newest.with_name(f"{newest.stem}_avg{last}.pt")
+
+
 def average_checkpoints(out_dir: str | Path, last: int) -> Path:
     """Write the uniform average of the weights of the ``last`` newest checkpoints of a run.
 
@@ -140,7 +148,7 @@ def average_checkpoints(out_dir: str | Path, last: int) -> Path:
         }
     infos = newest.get("infos") if isinstance(newest.get("infos"), dict) else {}
     averaged["infos"] = {**infos, "averaged": [path.stem for path in paths]}
-    target = paths[-1].with_name(f"{paths[-1].stem}_avg{last}.pt")
+    target = averaged_path(paths[-1], last)
     temporary = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     torch.save(averaged, temporary)
     os.replace(temporary, target)
