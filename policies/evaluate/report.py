@@ -98,6 +98,47 @@ def _tensorboard_series(folder: Path) -> dict[str, np.ndarray] | None:
     return series
 
 
+def run_log(run_dir: str | Path, prefixes: Sequence[str] = ("Episode/", "Diagnostics/")) -> list[dict[str, float]]:
+    """A run's per-update log as rows: ``progress.csv``'s columns joined with its TensorBoard scalars.
+
+    One dict per PPO update (``iteration`` from 1, as in ``progress.csv``), holding every
+    ``progress.csv`` column (NaN cells left out) and every TensorBoard scalar whose tag starts with
+    one of ``prefixes`` (rsl-rl's ``Episode/success``, the diagnostics' ``Diagnostics/std_linear``,
+    ...), TensorBoard's step ``s`` being update ``s + 1``. Values are rounded to 5 significant
+    digits, so a run's log is small enough to commit as JSON lines (``tools/export_run.py``).
+
+    Raises
+    ------
+    ReportError
+        When the run has no ``progress.csv`` (:func:`read_progress`'s errors).
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / "progress.csv").is_file():
+        raise ReportError(f"{run_dir / 'progress.csv'}: missing; is {run_dir} a training run folder?")
+    series = read_progress(run_dir)
+    rows: dict[int, dict[str, float]] = {}
+    for k, iteration in enumerate(series["iteration"]):
+        rows[int(iteration)] = {key: _rounded(values[k]) for key, values in series.items() if math.isfinite(values[k])}
+    folder = run_dir / "tensorboard"
+    if folder.is_dir():
+        from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+        events = EventAccumulator(str(folder), size_guidance={"scalars": 0})
+        events.Reload()
+        for tag in sorted(events.Tags().get("scalars", [])):
+            if not tag.startswith(tuple(prefixes)):
+                continue
+            for event in events.Scalars(tag):
+                row = rows.get(event.step + 1)
+                if row is not None and math.isfinite(event.value):
+                    row[tag] = _rounded(event.value)
+    return [rows[key] for key in sorted(rows)]
+
+
+def _rounded(value: float) -> float:
+    return float(f"{float(value):.5g}")
+
+
 def smooth(values: np.ndarray, window: int) -> np.ndarray:
     """Trailing mean over the last ``window`` finite values at each position (NaN before the first)."""
     values = np.asarray(values, dtype=np.float64)

@@ -22,6 +22,7 @@ from policies.evaluate.report import (
     plot_learning_curve,
     plot_learning_curves,
     read_progress,
+    run_log,
     write_comparison_report,
 )
 from policies.train import (
@@ -291,6 +292,32 @@ def test_learning_curve_from_progress_csv_and_from_tensorboard(tmp_path):
     assert both.stat().st_size > 1000
     with pytest.raises(ReportError, match="no runs"):
         plot_learning_curves({}, tmp_path / "none.png")
+
+
+def test_run_log_joins_progress_rows_with_tensorboard_scalars_by_update(tmp_path):
+    log = ProgressLog(tmp_path / "run", 0, lambda: 0)
+    for it in range(1, 4):
+        log.on_iteration(stats(it, env_steps=64 * it, success=it / 10 if it > 1 else None))
+    log.close()
+    from torch.utils.tensorboard import SummaryWriter
+
+    writer = SummaryWriter(str(tmp_path / "run" / "tensorboard"))
+    for step in range(3):  # TensorBoard step s is update s + 1
+        writer.add_scalar("Episode/success", step / 4, step)
+        writer.add_scalar("Loss/value", 9.0, step)
+    writer.add_scalar("Diagnostics/std_linear", 0.123456789, 2)
+    writer.add_scalar("Episode/spl", 0.5, 7)  # an update progress.csv does not have
+    writer.close()
+    rows = run_log(tmp_path / "run")
+    assert [row["iteration"] for row in rows] == [1, 2, 3]
+    assert [row["env_steps"] for row in rows] == [64, 128, 192]
+    assert "success" not in rows[0] and rows[1]["success"] == 0.2  # empty cells are left out
+    assert [row["Episode/success"] for row in rows] == [0.0, 0.25, 0.5]
+    assert rows[2]["Diagnostics/std_linear"] == 0.12346 and "Diagnostics/std_linear" not in rows[1]
+    assert not any("Loss/value" in row or "Episode/spl" in row for row in rows)
+    assert "Loss/value" in run_log(tmp_path / "run", prefixes=("Loss/",))[0]
+    with pytest.raises(ReportError, match="progress.csv: missing"):
+        run_log(tmp_path / "nothing")
 
 
 def test_comparison_report_holds_the_table_and_relative_images(tmp_path):
