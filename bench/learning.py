@@ -9,7 +9,8 @@ evaluates deterministically on fixed episodes of held-out scenes
 1. the final checkpoint on ``--val-scenes`` val1 scenes, with the random-action and always-forward
    baselines on the same episodes (``agent`` / ``random`` / ``forward``);
 2. the paper's protocol (``policies select`` then ``policies eval``), when ``--select N`` > 0: N
-   checkpoints spread evenly over the run (the final one included) on those val1 episodes, the best
+   checkpoints spread evenly over the run (the final one included) on those val1 episodes (on the
+   first K val1 scenes with ``--select-scenes K``), the best
    (success, then SPL, then the later) reported on ``--val-scenes`` val2 scenes, with the baselines
    and the final checkpoint on the same val2 episodes (``val2_<policy>``).
 
@@ -78,7 +79,14 @@ def main() -> int:
     parser.add_argument("--resume", action="store_true", help="continue the run in --out (with --steps)")
     parser.add_argument("--scenes", default="procgen-scan", help="dataset card (default procgen-scan)")
     parser.add_argument("--train-scenes", type=int, default=8, help="first K training scenes (default 8)")
-    parser.add_argument("--val-scenes", type=int, default=2, help="first K val1 scenes (default 2)")
+    parser.add_argument("--val-scenes", type=int, default=2, help="first K val1 and val2 scenes (default 2)")
+    parser.add_argument(
+        "--select-scenes",
+        type=int,
+        default=None,
+        help="first K val1 scenes for the checkpoint selection (default --val-scenes; the card's 7 average "
+        "over more homes); val2 keeps --val-scenes",
+    )
     parser.add_argument("--episodes", type=int, default=30, help="evaluation episodes per policy (default 30)")
     parser.add_argument("--augment", default="none", help="augmentation spec (default none)")
     parser.add_argument("--envs", type=int, default=16, help="training environments (default 16)")
@@ -225,11 +233,15 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
             print(f"{prefix}averaged_checkpoint: {averaged.stem}")
         if args.select > 0:
             candidates = spread(checkpoints(out), args.select) + ([averaged] if averaged else [])
+            selection, select_folder = val1, out / "eval" / "select"
+            if args.select_scenes not in (None, args.val_scenes):
+                select_folder = out / "eval" / f"select_{args.select_scenes}_scenes"
+                selection = split_config(args, config, "val1", select_folder / "episodes", args.select_scenes)
             results = {
                 path.stem: evaluate(
                     agent(path),
-                    val1,
-                    out / "eval" / "select" / path.stem,
+                    selection,
+                    select_folder / path.stem,
                     seed=0,
                     workers=args.workers,
                     plots=0,
@@ -347,9 +359,11 @@ def dotted_overrides(assignments: list[str]) -> dict:
     return out
 
 
-def split_config(args, config: RunConfig, split: str, episodes_folder: Path):
-    """The evaluation env config of the first ``--val-scenes`` scenes of ``split`` (fixed episodes, seed 0)."""
-    scenes = prepare_scenes(resolve_scenes(args.scenes, split, args.data_dir, limit=args.val_scenes), progress=False)
+def split_config(args, config: RunConfig, split: str, episodes_folder: Path, limit: int | None = None):
+    """The evaluation env config of the first ``limit`` (default ``--val-scenes``) scenes of ``split``
+    (fixed episodes, seed 0)."""
+    limit = args.val_scenes if limit is None else limit
+    scenes = prepare_scenes(resolve_scenes(args.scenes, split, args.data_dir, limit=limit), progress=False)
     episodes = evaluation_episodes(scenes, args.episodes, seed=0, folder=episodes_folder, progress=False)
     return nav_env_config(scenes, "pointnav", config.depth_size, seed=0, episodes=episodes)
 
