@@ -7,7 +7,8 @@ evaluates deterministically on fixed episodes of held-out scenes
 (``policies eval``'s evaluation):
 
 1. the final checkpoint on ``--val-scenes`` val1 scenes, with the random-action and always-forward
-   baselines on the same episodes (``agent`` / ``random`` / ``forward``);
+   baselines on the same episodes (``agent`` / ``random`` / ``forward``; ``--no-baselines`` leaves
+   them out);
 2. the paper's protocol (``policies select`` then ``policies eval``), when ``--select N`` > 0: N
    checkpoints spread evenly over the run (the final one included) on those val1 episodes (on the
    first K val1 scenes with ``--select-scenes K``), the best
@@ -37,7 +38,8 @@ ignored). ``--set train.model.stop_prob=0.01`` (repeatable) trains a recipe vari
 
     .venv/bin/python bench/learning.py [--minutes 10 | --steps 1300000 [--resume]] [--scenes procgen-scan]
                                        [--seeds 3] [--set KEY=VALUE] [--episodes 30] [--select 6]
-                                       [--precision bf16] [--skip-training]
+                                       [--precision bf16] [--skip-training] [--select-scenes 7]
+                                       [--average-last 10] [--val2-at-minutes 30] [--no-baselines]
 """
 
 from __future__ import annotations
@@ -120,6 +122,12 @@ def main() -> int:
         "(repeatable, e.g. 30 for the issue's ablation column; with --select)",
     )
     parser.add_argument("--skip-training", action="store_true", help="evaluate the run already in --out")
+    parser.add_argument(
+        "--no-baselines",
+        action="store_true",
+        help="leave out the random and always-forward baselines (about a third of the evaluation time; "
+        "they score 0 on these episodes in every run so far)",
+    )
     parser.add_argument(
         "--precision", default="fp32", help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto"
     )
@@ -220,6 +228,8 @@ def run_seed(args, variant: dict, seed: int, out: Path, prefix: str) -> dict[str
         "random": PolicySpec("random", depth_size=config.depth_size),
         "forward": PolicySpec("forward", depth_size=config.depth_size),
     }
+    if args.no_baselines:
+        baselines = {}
     val1 = split_config(args, config, "val1", out / "eval" / "episodes")
     pool = evaluation_pool(args.workers)
     try:
