@@ -217,6 +217,14 @@ def test_scaled_log_std_starts_at_init_std_and_adam_moves_it_scale_times_faster(
         ScaledLogStdGaussian(2, scale=0.0)
 
 
+def tiny_cpu_model(**settings) -> DepthLSTMModel:
+    """A small cpu-preset actor built from ``ModelConfig(preset="cpu", **settings)`` on fake observations."""
+    cfg = ModelConfig(preset="cpu", encoder_width=8, visual_features=16, rnn_hidden_dim=16, **settings)
+    env = FakeNavVecEnv(2, 40, 40, seed=0)
+    groups = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
+    return DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
+
+
 def test_log_std_scale_is_validated_and_reaches_the_model():
     from policies.models.distributions import ScaledLogStdGaussian
 
@@ -224,10 +232,7 @@ def test_log_std_scale_is_validated_and_reaches_the_model():
         ModelConfig(preset="cpu", log_std_scale=0.0)
     with pytest.raises(ConfigError, match="log_std_scale"):
         ModelConfig(preset="cpu", log_std_scale=10.0, stop_prob=0.01)
-    cfg = ModelConfig(preset="cpu", log_std_scale=10.0, encoder_width=8, visual_features=16, rnn_hidden_dim=16)
-    env = FakeNavVecEnv(2, 40, 40, seed=0)
-    groups = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
-    model = DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
+    model = tiny_cpu_model(log_std_scale=10.0)
     assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 10.0
     assert ModelConfig(preset="cpu").log_std_scale == ModelConfig(preset="paper").log_std_scale == 1.0
 
@@ -261,10 +266,7 @@ def test_min_std_is_validated_and_reaches_the_model():
             ModelConfig(preset="cpu", min_std=bad)
     with pytest.raises(ConfigError, match="min_std: expected 0 with a stop head"):
         ModelConfig(preset="cpu", min_std=0.2, stop_prob=0.01)
-    cfg = ModelConfig(preset="cpu", min_std=0.2, encoder_width=8, visual_features=16, rnn_hidden_dim=16)
-    env = FakeNavVecEnv(2, 40, 40, seed=0)
-    groups = {"actor": ["depth", "state"], "critic": ["depth", "state"]}
-    model = DepthLSTMModel(env.get_observations(), groups, "actor", 2, **cfg.model_kwargs())
+    model = tiny_cpu_model(min_std=0.2)
     assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 1.0
     assert model.distribution.log_std_range[0] == pytest.approx(math.log(0.2))
     assert ModelConfig(preset="cpu").min_std == ModelConfig(preset="paper").min_std == 0.0
