@@ -80,6 +80,21 @@ def test_stop_flags_reach_the_run_config(tmp_path):
     assert plain.train.stop_box_warmup_steps == 0  # the paper: the box stops from the start
 
 
+def test_the_cpu_60min_recipe_loads_as_a_config_overlay_that_flags_override(tmp_path):
+    from policies.cli import build_parser, run_config_of
+
+    recipe = str(Path(__file__).parents[2] / "recipes" / "cpu-60min.yaml")
+    argv = ["train", "--out", str(tmp_path / "r"), "--config", recipe]
+    config = run_config_of(build_parser().parse_args(argv))
+    ppo, model = config.train.ppo, config.train.model
+    assert (ppo.learning_rate, ppo.schedule, ppo.entropy_coef) == (1e-3, "linear", 1e-3)
+    assert (model.preset, model.log_std_scale, model.min_std) == ("cpu", 10, 0.2)
+    assert (config.train.total_steps, config.train.stop_box_warmup_steps) == (2_400_000, 200_000)
+    assert ppo.normalize_advantage and model.encoder == "nature_cnn"  # the cpu preset's, under the overlay
+    flagged = run_config_of(build_parser().parse_args([*argv, "--steps", "1e6", "--stop-box-warmup", "0"]))
+    assert (flagged.train.total_steps, flagged.train.stop_box_warmup_steps) == (1_000_000, 0)
+
+
 def test_train_needs_an_out_folder_and_a_readable_config(tmp_path, capsys, monkeypatch):
     forbid_heavy_work(monkeypatch)
     fails_with(capsys, ["train"], "--out is required")
