@@ -135,6 +135,108 @@ def run_log(run_dir: str | Path, prefixes: Sequence[str] = ("Episode/", "Diagnos
     return [rows[key] for key in sorted(rows)]
 
 
+def read_run_log(path: str | Path) -> list[dict[str, float]]:
+    """The rows of a run log written as JSON lines (``tools/export_run.py``), one dict per PPO update.
+
+    Raises
+    ------
+    ReportError
+        When the file is missing, empty, or a line is not a JSON object with ``env_steps``
+        (the error names the file and the line).
+    """
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise ReportError(f"{path}: no such run log (write one with tools/export_run.py RUN {path})")
+    rows = []
+    for number, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+        except json.JSONDecodeError as error:
+            raise ReportError(f"{path}:{number}: not JSON ({error.msg})") from None
+        if not isinstance(row, dict) or not isinstance(row.get("env_steps"), (int, float)):
+            raise ReportError(f"{path}:{number}: expected a JSON object with a numeric env_steps")
+        rows.append(row)
+    if not rows:
+        raise ReportError(f"{path}: empty run log")
+    return rows
+
+
+#: The panels of :func:`plot_run_diagnostics`: (title, the log's key, y scale).
+DIAGNOSTIC_PANELS = (
+    ("training success", "success", "linear"),
+    ("timeout share of the episodes", "Episode/timeout", "linear"),
+    ("episodes stopped far from the goal", "Episode/stopped_far", "linear"),
+    ("action std (linear)", "Diagnostics/std_linear", "linear"),
+    ("P(stop) per step within 0.2 m of the goal", "Diagnostics/p_stop_near_goal", "log"),
+    ("explained variance of the value", "Diagnostics/explained_variance", "linear"),
+)
+
+
+def binned(rows: Sequence[Mapping[str, float]], key: str, updates: int) -> tuple[np.ndarray, np.ndarray]:
+    """``key``'s mean over consecutive bins of ``updates`` rows (NaN-free rows only), at each bin's last
+    ``env_steps``; bins where no row has ``key`` are left out. Returns (env_steps, mean), both (n,)."""
+    if updates < 1:
+        raise ReportError(f"binned: updates must be >= 1, got {updates}")
+    steps, means = [], []
+    for start in range(0, len(rows), updates):
+        chunk = rows[start : start + updates]
+        values = [float(row[key]) for row in chunk if key in row and math.isfinite(float(row[key]))]
+        if values:
+            steps.append(float(chunk[-1]["env_steps"]))
+            means.append(float(np.mean(values)))
+    return np.asarray(steps), np.asarray(means)
+
+
+def plot_run_diagnostics(
+    logs: Mapping[str, Sequence[Mapping[str, float]]], out_png: str | Path, updates_per_bin: int = 24, title: str = ""
+) -> Path:
+    """The training diagnostics of several runs (e.g. the seeds of a recipe) against environment steps.
+
+    One panel per :data:`DIAGNOSTIC_PANELS` entry that some log holds, one line per run, each point
+    the mean over ``updates_per_bin`` PPO updates (:func:`binned`). ``logs``: label -> rows
+    (:func:`run_log` or :func:`read_run_log`).
+
+    Raises
+    ------
+    ReportError
+        When no log is given or none holds any panel's key.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not logs:
+        raise ReportError("plot_run_diagnostics: no run logs given")
+    panels = [panel for panel in DIAGNOSTIC_PANELS if any(panel[1] in row for rows in logs.values() for row in rows)]
+    if not panels:
+        raise ReportError(f"plot_run_diagnostics: none of {[key for _, key, _ in DIAGNOSTIC_PANELS]} in the logs")
+    columns = 2 if len(panels) > 1 else 1
+    lines = -(-len(panels) // columns)
+    fig, axes = plt.subplots(lines, columns, figsize=(6 * columns, 3.4 * lines), dpi=100, squeeze=False)
+    for ax, (name, key, scale) in zip(axes.flat, panels):
+        for label, rows in logs.items():
+            x, y = binned(rows, key, updates_per_bin)
+            if scale == "log":
+                x, y = x[y > 0], y[y > 0]
+            if len(x):
+                ax.plot(x / 1e6, y, label=label)
+        ax.set_yscale(scale)
+        ax.set_title(name, fontsize=10)
+        ax.set_xlabel("env steps (M)", fontsize=8)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.set_visible(False)
+    axes.flat[0].legend(fontsize=8)
+    if title:
+        fig.suptitle(title)
+    return _save(fig, out_png)
+
+
 def _rounded(value: float) -> float:
     return float(f"{float(value):.5g}")
 
