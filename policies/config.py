@@ -137,15 +137,37 @@ PRESETS = {
             "goal_proximity": 0.0,
             "aux": "",
             "aux_coef": 0.1,
+            # beyond the paper (issue 13's run R; the stop head's Gaussian keeps 1 and 0, ModelConfig):
+            # Adam moves the log std 10x faster, so the std can fall (run J: 1.0 -> 0.46 in 1.3M steps,
+            # where the paper's head moved it to 0.93), and a floor of 0.2 keeps the stop box sampled near
+            # the goal (run K seed 1 collapsed under a std of 0.12)
+            "log_std_scale": 10.0,
+            "min_std": 0.2,
         },
         "run": {"depth_size": 64, "workers": 2},
         "train": {
             "num_envs": 16,
             "checkpoint_every": 10,
-            "total_steps": 5_000_000,
+            # issue 13's run R: 2.4M steps are ~57 minutes at 700 steps/s on 2 cores; the linear rate
+            # decay below runs over them
+            "total_steps": 2_400_000,
+            # beyond the paper: the stop box ends nothing for the first 200k steps. Without it the
+            # recipe collapsed into stopping at once by 320k steps (run L), while the value of going
+            # on was still negative
+            "stop_box_warmup_steps": 200_000,
             "log_interval": 0,
-            # departs from DD-PPO: rsl-rl's internals, which the cpu preset has always trained with
-            "ppo": {"normalize_advantage": True, "half_squared_value_loss": False, "adam_eps": 1e-8},
+            "ppo": {
+                # departs from DD-PPO: rsl-rl's internals, which the cpu preset has always trained with
+                "normalize_advantage": True,
+                "half_squared_value_loss": False,
+                "adam_eps": 1e-8,
+                # departs from DD-PPO (run R): 4x its rate (its KL per update was 0.003-0.005, run K),
+                # decaying linearly to 0 (habitat's use_linear_lr_decay), and a tenth of its entropy
+                # bonus (run I)
+                "learning_rate": 1e-3,
+                "schedule": "linear",
+                "entropy_coef": 1e-3,
+            },
         },
     },
     "paper": {
@@ -161,6 +183,8 @@ PRESETS = {
             "goal_proximity": 0.0,  # the paper's inputs: goal distance and heading as they are
             "aux": "",  # no auxiliary task (the paper's)
             "aux_coef": 0.1,
+            "log_std_scale": 1.0,  # rsl-rl's Gaussian: the paper's head
+            "min_std": 0.0,
         },
         "run": {"depth_size": 128, "workers": None},
         "train": {"num_envs": 8, "checkpoint_every": 50, "total_steps": 500_000_000, "log_interval": 0},
@@ -241,6 +265,10 @@ class PPOConfig:
         _expect(self, "schedule", self.schedule in SCHEDULES, f"one of {list(SCHEDULES)}")
 
 
+_GAUSSIAN_STD = {"log_std_scale": 1.0, "min_std": 0.0}
+"""rsl-rl's Gaussian std settings, which a stop head (``ModelConfig.stop_prob`` > 0) keeps in every preset."""
+
+
 @dataclass
 class ModelConfig:
     """Network sizes; fields left None take the ``preset``'s value (see :data:`PRESETS`).
@@ -258,15 +286,18 @@ class ModelConfig:
     init_std : initial action standard deviation (actions in [-1, 1]), > 0 (paper preset 1.0).
     action_mean : "linear" (the paper's: the actor head's output is the Gaussian's mean) or "tanh"
         (the mean is ``tanh`` of it, so it stays inside the [-1, 1] action box the env clips to).
-    log_std_scale : > 0, default 1 (the paper's head). Beyond the paper: the learned log std is
+    log_std_scale : > 0; paper preset 1 (the paper's head), cpu preset 10. Beyond the paper: the learned log std is
         ``log_std_scale x`` its parameter, so Adam moves it ``log_std_scale`` times faster than the
         other weights (with the 2.5e-4 rate the std moved from 1.0 to 0.96 in 540k steps even with
-        the entropy bonus cut to 0.001: ``results/learning/entropy.md``). Only with ``stop_prob`` 0.
-    min_std : the action std's floor, in [0, 1), default 0 (the paper's head: rsl-rl's clamp at 1e-6).
+        the entropy bonus cut to 0.001: ``results/learning/entropy.md``). Only with ``stop_prob`` 0: left
+        None with a stop head it is 1 in both presets.
+    min_std : the action std's floor, in [0, 1); paper preset 0 (the paper's head: rsl-rl's clamp at 1e-6),
+        cpu preset 0.2.
         Beyond the paper: the log std is clamped at ``log(min_std)``, so training keeps sampling the
         stop box near the goal (with a std of ~0.12 a near-goal mean drifting 0.2 out of the box
         cuts the per-step stop probability to ~0.02% and with it every success and the signal that
-        would pull the mean back: results/learning/guard_and_average.md). Only with ``stop_prob`` 0.
+        would pull the mean back: results/learning/guard_and_average.md). Only with ``stop_prob`` 0: left
+        None with a stop head it is 0 in both presets.
     stop_prob : 0 (the paper's: the agent stops only by velocities inside the stop box) or, beyond the
         paper, the initial probability in (0, 1) of a learned stop action (a stop logit head; the stop
         reaches the env as zero velocities, inside the paper's box: :mod:`policies.models.distributions`).
@@ -296,8 +327,8 @@ class ModelConfig:
     rnn_num_layers: int | None = None
     init_std: float | None = None
     action_mean: str | None = None
-    log_std_scale: float = 1.0
-    min_std: float = 0.0
+    log_std_scale: float | None = None
+    min_std: float | None = None
     stop_prob: float | None = None
     goal_proximity: float | None = None
     aux: str | None = None
@@ -311,7 +342,9 @@ class ModelConfig:
         _expect(self, "precision", self.precision in PRECISIONS, f"one of {list(PRECISIONS)}")
         for name, value in PRESETS[self.preset]["model"].items():
             if getattr(self, name) is None:
-                setattr(self, name, value)
+                # a stop head's Gaussian is rsl-rl's (the std settings below need stop_prob 0)
+                stop_head = name in _GAUSSIAN_STD and self.stop_prob is not None and self.stop_prob > 0
+                setattr(self, name, _GAUSSIAN_STD[name] if stop_head else value)
         _expect(self, "encoder", self.encoder in ENCODERS, f"one of {list(ENCODERS)}")
         _expect(self, "encoder_width", self.encoder_width >= 2 and self.encoder_width % 2 == 0, "an even int >= 2")
         for name in ("visual_features", "state_features", "rnn_hidden_dim", "rnn_num_layers"):

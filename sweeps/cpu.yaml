@@ -8,9 +8,12 @@
 # with sim dynamic (the iGibson-like LoCoBot and challenge camera); see the evaluations below.
 # Every arm has 3 seeds; all arms are evaluated on the same fixed episodes (paired statistics).
 #
-# Training recipe: the cpu preset as it stands (the paper's action head and stop box; README "Learning
-# recipe", issue 13). When issue 13's recipe lands, put its settings under fixed.config and rerun into a
-# new folder (a folder refuses a changed fixed part).
+# Training recipe: the cpu preset, whose defaults are issue 13's run R (README "Learning recipe": rate
+# 1e-3 decaying linearly over the trial's 800k steps, entropy 0.001, the fast log std floored at 0.2, the
+# stop box off for the first 200k steps). R was measured at 2.4M steps (val2 0.60-0.66 on 8 scenes); at
+# 800k its training success was 0.18-0.43, so the pilot should check that the 2-scene baseline fits its
+# training scenes before the full sweep is sized. A sweep folder made before the preset changed refuses
+# nothing (the preset's name is the same): rerun into a new folder.
 #
 # Cost, from the speeds measured on 2 cores (estimate below; `policies sweep sweeps/cpu.yaml --dry-run`
 # prints it per arm): training 800k steps at ~650 steps/s = 20.5 min; kinematic evaluation at ~0.93

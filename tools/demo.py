@@ -46,6 +46,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--depth-size", type=int, default=64, help="depth frame side (default 64, the cpu preset)")
     parser.add_argument("--workers", type=int, default=2, help="environment / evaluation processes (default 2)")
     parser.add_argument("--checkpoint-every", type=int, default=5, help="updates between checkpoints (default 5)")
+    parser.add_argument(
+        "--stop-box-warmup",
+        type=int,
+        default=0,
+        help="steps before the stop box ends episodes (default 0: the cpu preset's 200k outlast the demo)",
+    )
     parser.add_argument("--config", default=None, help="extra run config YAML for policies train (tests)")
     args = parser.parse_args(argv)
 
@@ -80,6 +86,8 @@ def main(argv: list[str] | None = None) -> int:
         "0",
         "--checkpoint-every",
         str(args.checkpoint_every),
+        "--stop-box-warmup",
+        str(args.stop_box_warmup),
         "--data-dir",
         str(data),
         "--out",
@@ -130,6 +138,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def verdict(results: dict[str, dict]) -> str:
+    """One sentence on the agent's held-out success against the baselines', computed from ``results``
+    (label -> ``metrics.json``; the agent first): the demo's goal is >= 0.5 with both baselines near 0."""
+    (agent, summary), *baselines = results.items()
+    success = summary["metrics"]["success"]["mean"]
+    others = ", ".join(f"{label} {s['metrics']['success']['mean']:.2f}" for label, s in baselines)
+    best = max(s["metrics"]["success"]["mean"] for _, s in baselines)
+    if success >= 0.5 and best <= 0.1:
+        outcome = "it reaches the demo's goal (>= 0.5 with both baselines near 0)"
+    elif success > best:
+        outcome = "above the baselines, below the demo's goal of 0.5 (train longer: --minutes)"
+    else:
+        outcome = "not above the baselines: nothing measurable was learned in this budget"
+    return f"**Held-out success: {success:.2f}** for the {agent} against {others}: {outcome}."
+
+
 def write_report(
     out: Path, run_dir: Path, commands: list[str], train_seconds: float, eval_seconds: float, total_seconds: float
 ) -> Path:
@@ -169,6 +193,8 @@ def write_report(
             ]
     agent = results["trained agent (dyn:6)"]
     intro = [
+        verdict(results),
+        "",
         f"Trained for {steps:,} environment steps ({updates} PPO updates, {train_seconds / 60:.1f} min, "
         f"{steps / max(train_seconds, 1e-9):.0f} steps/s including setup) on the 4 training scenes of procgen-mini, "
         f"with 6 pedestrians in every training episode (dynamic obstacle augmentation); evaluated "

@@ -15,6 +15,7 @@ import torch
 import yaml
 
 from policies.cli import main
+from policies.config import ConfigError, ModelConfig
 from policies.train import latest_checkpoint
 from tests.policies.heavy_work import forbid_heavy_work
 
@@ -77,22 +78,34 @@ def test_stop_flags_reach_the_run_config(tmp_path):
     assert config.train.stop_box_warmup_steps == 200_000
     plain = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r")]))
     assert (plain.train.model.stop_prob, plain.train.stop_warmup_steps) != (0.02, 300_000)
-    assert plain.train.stop_box_warmup_steps == 0  # the paper: the box stops from the start
+    assert plain.train.stop_box_warmup_steps == 200_000  # the cpu preset's guard (issue 13's run R)
+    paper = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--preset", "paper"]))
+    assert paper.train.stop_box_warmup_steps == 0  # the paper: the box stops from the start
 
 
-def test_the_cpu_60min_recipe_loads_as_a_config_overlay_that_flags_override(tmp_path):
+def test_the_cpu_preset_is_run_r_and_the_paper_preset_keeps_dd_ppo_under_flags_and_a_stop_head(tmp_path):
     from policies.cli import build_parser, run_config_of
 
-    recipe = str(Path(__file__).parents[2] / "recipes" / "cpu-60min.yaml")
-    argv = ["train", "--out", str(tmp_path / "r"), "--config", recipe]
-    config = run_config_of(build_parser().parse_args(argv))
-    ppo, model = config.train.ppo, config.train.model
+    def config_of(*args):
+        return run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r"), *args]))
+
+    cpu = config_of()
+    ppo, model = cpu.train.ppo, cpu.train.model
     assert (ppo.learning_rate, ppo.schedule, ppo.entropy_coef) == (1e-3, "linear", 1e-3)
     assert (model.preset, model.log_std_scale, model.min_std) == ("cpu", 10, 0.2)
-    assert (config.train.total_steps, config.train.stop_box_warmup_steps) == (2_400_000, 200_000)
-    assert ppo.normalize_advantage and model.encoder == "nature_cnn"  # the cpu preset's, under the overlay
-    flagged = run_config_of(build_parser().parse_args([*argv, "--steps", "1e6", "--stop-box-warmup", "0"]))
+    assert (cpu.train.total_steps, cpu.train.stop_box_warmup_steps) == (2_400_000, 200_000)
+    assert ppo.normalize_advantage and model.encoder == "nature_cnn"
+    paper = config_of("--preset", "paper")
+    ppo, model = paper.train.ppo, paper.train.model
+    assert (ppo.learning_rate, ppo.schedule, ppo.entropy_coef) == (2.5e-4, "fixed", 0.01)  # DD-PPO's
+    assert (model.log_std_scale, model.min_std, paper.train.stop_box_warmup_steps) == (1, 0, 0)
+    flagged = config_of("--steps", "1e6", "--stop-box-warmup", "0")
     assert (flagged.train.total_steps, flagged.train.stop_box_warmup_steps) == (1_000_000, 0)
+    # a stop head keeps rsl-rl's Gaussian (the std settings need stop_prob 0) unless they are set
+    head = config_of("--stop-prob", "0.01").train.model
+    assert (head.stop_prob, head.log_std_scale, head.min_std) == (0.01, 1, 0)
+    with pytest.raises(ConfigError, match="min_std: expected 0 with a stop head"):
+        ModelConfig(preset="cpu", stop_prob=0.01, min_std=0.2)
 
 
 def test_train_needs_an_out_folder_and_a_readable_config(tmp_path, capsys, monkeypatch):

@@ -234,7 +234,8 @@ def test_log_std_scale_is_validated_and_reaches_the_model():
         ModelConfig(preset="cpu", log_std_scale=10.0, stop_prob=0.01)
     model = tiny_cpu_model(log_std_scale=10.0)
     assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 10.0
-    assert ModelConfig(preset="cpu").log_std_scale == ModelConfig(preset="paper").log_std_scale == 1.0
+    assert (ModelConfig(preset="cpu").log_std_scale, ModelConfig(preset="paper").log_std_scale) == (10.0, 1.0)
+    assert ModelConfig(preset="cpu", stop_prob=0.01).log_std_scale == 1.0  # a stop head keeps rsl-rl's
 
 
 def test_min_std_is_the_std_floor_and_below_it_the_std_gets_no_gradient():
@@ -266,7 +267,8 @@ def test_min_std_is_validated_and_reaches_the_model():
             ModelConfig(preset="cpu", min_std=bad)
     with pytest.raises(ConfigError, match="min_std: expected 0 with a stop head"):
         ModelConfig(preset="cpu", min_std=0.2, stop_prob=0.01)
-    model = tiny_cpu_model(min_std=0.2)
+    model = tiny_cpu_model(min_std=0.2, log_std_scale=1.0)
     assert isinstance(model.distribution, ScaledLogStdGaussian) and model.distribution.scale == 1.0
     assert model.distribution.log_std_range[0] == pytest.approx(math.log(0.2))
-    assert ModelConfig(preset="cpu").min_std == ModelConfig(preset="paper").min_std == 0.0
+    assert (ModelConfig(preset="cpu").min_std, ModelConfig(preset="paper").min_std) == (0.2, 0.0)
+    assert ModelConfig(preset="cpu", stop_prob=0.01).min_std == 0.0  # a stop head keeps rsl-rl's
