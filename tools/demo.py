@@ -1,4 +1,4 @@
-"""``make demo``: the main job of dynnav, small enough for a laptop (2 CPU cores, ~12 minutes).
+"""``make demo``: the main job of dynnav, small enough for a laptop (2 CPU cores: ~7 minutes, ~9 with the setup).
 
 1. generate the procgen-mini dataset (6 small scan-style apartments) and build their navmeshes;
 2. train a ``cpu``-preset PointNav agent with dynamic obstacle augmentation (``--augment dyn:6``) on
