@@ -193,7 +193,10 @@ PRESETS = {
 """The presets: ``model`` the :class:`ModelConfig` sizes, ``run`` / ``train`` the :class:`RunConfig`
 and :class:`TrainConfig` fields the preset decides unless given (``workers`` None: one per CPU core,
 at most ``num_envs``). "paper": the paper's network (ResNet-18 GroupNorm + 2-layer LSTM 512) and
-DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CPU cores.
+DD-PPO's 8 envs per GPU; "cpu": a 3-layer CNN + LSTM 256 on 64x64 depth for 2 CPU cores, trained
+with issue 13's run R (its departures from DD-PPO are commented above). Measured learning of the cpu
+preset (procgen-scan, 8 training scenes, 2.4M steps, 3 seeds, selection on 100 val1 episodes): val2
+success 0.59 +- 0.08 (SPL 0.50; results/learning/guard_and_average.md).
 
 Measured speed (README "Training speed"; 2-core AMD EPYC, AVX2, fp32): the cpu preset trains at
 about 660 environment steps/s end to end (``bench/train_throughput.py``), its learner alone at
