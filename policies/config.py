@@ -343,11 +343,12 @@ class ModelConfig:
         _check_types(self)
         _expect(self, "preset", self.preset in PRESETS, f"one of {sorted(PRESETS)}")
         _expect(self, "precision", self.precision in PRECISIONS, f"one of {list(PRECISIONS)}")
-        for name, value in PRESETS[self.preset]["model"].items():
+        preset = PRESETS[self.preset]["model"]
+        stop_head = (preset["stop_prob"] if self.stop_prob is None else self.stop_prob) > 0
+        # a stop head's Gaussian is rsl-rl's (the std settings below need stop_prob 0)
+        for name, value in ({**preset, **_GAUSSIAN_STD} if stop_head else preset).items():
             if getattr(self, name) is None:
-                # a stop head's Gaussian is rsl-rl's (the std settings below need stop_prob 0)
-                stop_head = name in _GAUSSIAN_STD and self.stop_prob is not None and self.stop_prob > 0
-                setattr(self, name, _GAUSSIAN_STD[name] if stop_head else value)
+                setattr(self, name, value)
         _expect(self, "encoder", self.encoder in ENCODERS, f"one of {list(ENCODERS)}")
         _expect(self, "encoder_width", self.encoder_width >= 2 and self.encoder_width % 2 == 0, "an even int >= 2")
         for name in ("visual_features", "state_features", "rnn_hidden_dim", "rnn_num_layers"):

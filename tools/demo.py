@@ -147,8 +147,10 @@ def verdict(results: dict[str, dict]) -> str:
     best = max(s["metrics"]["success"]["mean"] for _, s in baselines)
     if success >= 0.5 and best <= 0.1:
         outcome = "it reaches the demo's goal (>= 0.5 with both baselines near 0)"
-    elif success > best:
+    elif success > best and success < 0.5:
         outcome = "above the baselines, below the demo's goal of 0.5 (train longer: --minutes)"
+    elif success > best:
+        outcome = "above the baselines, but a baseline scores above 0.1 (the episodes are too easy to tell)"
     else:
         outcome = "not above the baselines: nothing measurable was learned in this budget"
     return f"**Held-out success: {success:.2f}** for the {agent} against {others}: {outcome}."

@@ -22,11 +22,17 @@ def summary(success: float) -> dict:
 
 @pytest.mark.parametrize(
     "agent, forward, outcome",
-    [(0.6, 0.0, "reaches the demo's goal"), (0.3, 0.0, "above the baselines, below"), (0.0, 0.0, "not above")],
+    [
+        (0.6, 0.0, "reaches the demo's goal"),
+        (0.3, 0.0, "above the baselines, below"),
+        (0.6, 0.3, "but a baseline scores above 0.1"),
+        (0.0, 0.0, "not above"),
+        (0.2, 0.3, "not above"),
+    ],
 )
 def test_the_verdict_is_computed_from_the_results(agent, forward, outcome):
     text = demo.verdict({"trained agent": summary(agent), "random": summary(0.0), "forward": summary(forward)})
-    assert outcome in text and f"{agent:.2f}" in text and "forward 0.00" in text
+    assert outcome in text and f"{agent:.2f}" in text and f"forward {forward:.2f}" in text
 
 
 def test_the_demo_runs_its_commands_and_writes_the_report(tmp_path):
