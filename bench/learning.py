@@ -19,7 +19,8 @@ Prints ``name: value`` lines: ``curve_<k>_env_steps`` / ``curve_<k>_train_succes
 ``curve_<k>_train_return`` (about 10 points of the training curve: success and return of the
 episodes that ended in that rollout, smoothed over the neighbouring updates), then
 ``<policy>_success`` / ``<policy>_spl`` / ``<policy>_distance_to_goal`` / ``<policy>_collisions``
-for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
+and ``<policy>_success_geodesic_<bin>`` (success by the start's geodesic distance, bins ``0_3m``,
+``3_6m``, ``6_9m``, ``9m_plus``: ``policies.evaluate.run.by_geodesic``) for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
 candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
 for selected, last, random, forward (and ``averaged``: with ``--average-last K`` the average of the K
 newest checkpoints' weights, ``model_XXXX_avgK``, is a val1 candidate too and reported on val2 beside
@@ -387,6 +388,9 @@ def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, 
         summary = evaluate(spec, env_config, folder / name, seed=0, workers=workers, plots=2, label=name, pool=pool)
         for metric in ("success", "spl", "distance_to_goal", "collisions"):
             print(f"{prefix}{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}", flush=True)
+        for bin_name, figures in summary.get("by_geodesic", {}).items():  # "0-3m" -> success_geodesic_0_3m
+            key = bin_name.replace("-", "_").replace("+", "_plus")
+            print(f"{prefix}{name}_success_geodesic_{key}: {figures['success']:.3f}", flush=True)
         summaries[name] = summary
     return summaries
 

@@ -383,6 +383,11 @@ def write_metrics_markdown(
     terminations = summary.get("terminations")
     if terminations:
         lines += ["Episode ends: " + ", ".join(f"{name} {count}" for name, count in terminations.items()), ""]
+    bins = summary.get("by_geodesic")
+    if bins:
+        lines += ["By start geodesic distance:", "", "| Start geodesic | Episodes | Success | SPL |", "|---|---|---|---|"]
+        lines += [f"| {name} | {b['episodes']} | {b['success']:.3f} | {b['spl']:.3f} |" for name, b in bins.items()]
+        lines += [""]
     if videos:
         lines += ["## Videos", "", *[f"- [{caption}]({link})" for caption, link in dict(videos).items()], ""]
     path = Path(path)

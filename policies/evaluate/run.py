@@ -45,12 +45,44 @@ TRAJECTORY_KEYS = ("agent_xy", "goal_xy", "pedestrian_xy")
 NON_METRICS = ("index", "episode_id", "scene_id", "termination", "seed", "video", *TRAJECTORY_KEYS)
 
 
+GEODESIC_BINS = (0.0, 3.0, 6.0, 9.0)
+"""Lower edges of :func:`summarize`'s ``by_geodesic`` bins, meters of start geodesic distance (the
+last bin is open): where success falls off with the route's length."""
+
+
+def geodesic_bin_name(low: float, high: float | None) -> str:
+    """The key of one ``by_geodesic`` bin: ``"0-3m"``, ..., ``"9m+"`` for the open last one."""
+    return f"{low:g}m+" if high is None else f"{low:g}-{high:g}m"
+
+
+def by_geodesic(records: Sequence[Mapping], edges: Sequence[float] = GEODESIC_BINS) -> dict:
+    """Success and SPL by the start's geodesic distance: ``{bin name: {"episodes", "success", "spl"}}``.
+
+    Bins ``[edges[k], edges[k + 1])`` meters, the last ``[edges[-1], inf)``; records without a finite
+    ``geodesic_distance`` are left out, empty bins too (``{}`` when no record has the distance).
+    """
+    distance = np.array([float(r.get("geodesic_distance", np.nan)) for r in records], dtype=np.float64)
+    bins = {}
+    for k, low in enumerate(edges):
+        high = edges[k + 1] if k + 1 < len(edges) else None
+        inside = [r for r, d in zip(records, distance) if d >= low and (high is None or d < high)]
+        if inside:
+            bins[geodesic_bin_name(low, high)] = {
+                "episodes": len(inside),
+                "success": float(np.mean([float(r.get("success", 0.0)) for r in inside])),
+                "spl": float(np.mean([float(r.get("spl", 0.0)) for r in inside])),
+            }
+    return bins
+
+
 def summarize(records: Sequence[Mapping]) -> dict:
-    """``{"episodes": n, "metrics": {name: {"mean", "std"}}, "terminations": {why: count}}``.
+    """``{"episodes": n, "metrics": {name: {"mean", "std"}}, "terminations": {why: count},
+    "by_geodesic": {bin: {"episodes", "success", "spl"}}}``.
 
     Every numeric per-episode metric is summarized over the episodes that report it (population
     std); pedestrian metrics (PSC, ...) exist only with pedestrians, InteractiveNav's when the task
-    reports them.
+    reports them. ``by_geodesic`` (:func:`by_geodesic`) splits success and SPL by the start's
+    geodesic distance.
     """
     names = sorted({key for record in records for key in record if key not in NON_METRICS})
     metrics = {}
@@ -62,7 +94,12 @@ def summarize(records: Sequence[Mapping]) -> dict:
     terminations: dict[str, int] = {}
     for record in records:
         terminations[str(record.get("termination"))] = terminations.get(str(record.get("termination")), 0) + 1
-    return {"episodes": len(records), "metrics": metrics, "terminations": dict(sorted(terminations.items()))}
+    return {
+        "episodes": len(records),
+        "metrics": metrics,
+        "terminations": dict(sorted(terminations.items())),
+        "by_geodesic": by_geodesic(records),
+    }
 
 
 def evaluate(

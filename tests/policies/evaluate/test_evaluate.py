@@ -24,6 +24,7 @@ from policies.evaluate.report import (
     read_progress,
     run_log,
     write_comparison_report,
+    write_metrics_markdown,
 )
 from policies.train import (
     IterationStats,
@@ -69,6 +70,31 @@ def test_summary_is_mean_and_std_over_the_episodes_reporting_each_metric():
     assert "agent_xy" not in summary["metrics"] and "index" not in summary["metrics"]
     assert summary["terminations"] == {"success": 1, "timeout": 2}
 
+
+
+def test_summary_splits_success_and_spl_by_the_starts_geodesic_distance():
+    records = [
+        {"success": 1.0, "spl": 0.8, "geodesic_distance": 0.0},  # a bin's lower edge is inside it
+        {"success": 0.0, "spl": 0.0, "geodesic_distance": 2.9},
+        {"success": 1.0, "spl": 0.6, "geodesic_distance": 3.0},  # the upper edge is the next bin's
+        {"success": 1.0, "spl": 0.9, "geodesic_distance": 9.0},
+        {"success": 0.0, "spl": 0.0, "geodesic_distance": 14.2},
+        {"success": 1.0, "spl": 1.0},  # no distance: in no bin
+    ]
+    bins = summarize(records)["by_geodesic"]
+    assert list(bins) == ["0-3m", "3-6m", "9m+"]  # the empty 6-9 m bin is left out
+    assert bins["0-3m"] == {"episodes": 2, "success": 0.5, "spl": pytest.approx(0.4)}
+    assert bins["3-6m"] == {"episodes": 1, "success": 1.0, "spl": pytest.approx(0.6)}
+    assert bins["9m+"] == {"episodes": 2, "success": 0.5, "spl": pytest.approx(0.45)}
+    assert summarize([{"success": 1.0}])["by_geodesic"] == {}
+
+
+def test_metrics_markdown_has_the_geodesic_table_when_the_summary_has_bins(tmp_path):
+    summary = summarize([{"success": 1.0, "spl": 0.5, "geodesic_distance": 10.0}])
+    text = write_metrics_markdown(tmp_path / "metrics.md", "t", summary, {}).read_text()
+    assert "| 9m+ | 1 | 1.000 | 0.500 |" in text
+    text = write_metrics_markdown(tmp_path / "plain.md", "t", summarize([{"success": 1.0}]), {}).read_text()
+    assert "By start geodesic distance" not in text
 
 def result(success, spl):
     return {"metrics": {"success": {"mean": success, "std": 0.0}, "spl": {"mean": spl, "std": 0.0}}}
