@@ -20,8 +20,9 @@ Prints ``name: value`` lines: ``curve_<k>_env_steps`` / ``curve_<k>_train_succes
 episodes that ended in that rollout, smoothed over the neighbouring updates), then
 ``<policy>_success`` / ``<policy>_spl`` / ``<policy>_distance_to_goal`` / ``<policy>_collisions``
 and ``<policy>_success_geodesic_<bin>`` (success by the start's geodesic distance, bins ``0_3m``,
-``3_6m``, ``6_9m``, ``9m_plus``: ``policies.evaluate.run.by_geodesic``) for agent, random, forward; with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per
-candidate, ``selected_checkpoint``, ``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
+``3_6m``, ``6_9m``, ``9m_plus``: ``policies.evaluate.run.by_geodesic``) for agent, random, forward;
+with ``--select``: ``val1_<checkpoint>_success`` / ``_spl`` per candidate, ``selected_checkpoint``,
+``selected_env_steps`` and the ``val2_<policy>_<metric>`` lines
 for selected, last, random, forward (and ``averaged``: with ``--average-last K`` the average of the K
 newest checkpoints' weights, ``model_XXXX_avgK``, is a val1 candidate too and reported on val2 beside
 them; with ``--val2-at-minutes M`` the newest checkpoint written within M minutes of training is

@@ -385,7 +385,8 @@ def write_metrics_markdown(
         lines += ["Episode ends: " + ", ".join(f"{name} {count}" for name, count in terminations.items()), ""]
     bins = summary.get("by_geodesic")
     if bins:
-        lines += ["By start geodesic distance:", "", "| Start geodesic | Episodes | Success | SPL |", "|---|---|---|---|"]
+        lines += ["By start geodesic distance:", "", "| Start geodesic | Episodes | Success | SPL |"]
+        lines += ["|---|---|---|---|"]
         lines += [f"| {name} | {b['episodes']} | {b['success']:.3f} | {b['spl']:.3f} |" for name, b in bins.items()]
         lines += [""]
     if videos:

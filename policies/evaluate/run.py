@@ -297,6 +297,13 @@ def _prepare(request: EvalRequest):
     return scenes, env_config
 
 
+def request_setup(request: EvalRequest) -> tuple[PolicySpec, object]:
+    """The :class:`PolicySpec` and the NavEnvConfig (with its fixed episodes) ``policies eval`` would
+    run for ``request``: its scenes prepared and its episode file generated on first use."""
+    _, env_config = _prepare(request)
+    return _spec(request, request.checkpoint), env_config
+
+
 def run_evaluation(request: EvalRequest) -> dict:
     """Evaluate the request's policy; writes ``request.out_dir``; returns the metrics.json content."""
     scenes, env_config = _prepare(request)

@@ -71,7 +71,6 @@ def test_summary_is_mean_and_std_over_the_episodes_reporting_each_metric():
     assert summary["terminations"] == {"success": 1, "timeout": 2}
 
 
-
 def test_summary_splits_success_and_spl_by_the_starts_geodesic_distance():
     records = [
         {"success": 1.0, "spl": 0.8, "geodesic_distance": 0.0},  # a bin's lower edge is inside it
@@ -95,6 +94,7 @@ def test_metrics_markdown_has_the_geodesic_table_when_the_summary_has_bins(tmp_p
     assert "| 9m+ | 1 | 1.000 | 0.500 |" in text
     text = write_metrics_markdown(tmp_path / "plain.md", "t", summarize([{"success": 1.0}]), {}).read_text()
     assert "By start geodesic distance" not in text
+
 
 def result(success, spl):
     return {"metrics": {"success": {"mean": success, "std": 0.0}, "spl": {"mean": spl, "std": 0.0}}}
