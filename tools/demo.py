@@ -1,8 +1,12 @@
-"""``make demo``: the main job of dynnav, small enough for a laptop (2 CPU cores: ~7 minutes, ~9 with the setup).
+"""``make demo``: the main job of dynnav, small enough for a laptop (2 CPU cores: ~12 minutes, ~14 with the setup).
 
 1. generate the procgen-mini dataset (6 small scan-style apartments) and build their navmeshes;
-2. train a ``cpu``-preset PointNav agent with dynamic obstacle augmentation (``--augment dyn:6``) on
-   the 4 training scenes, for ``--minutes`` of wall clock (or exactly ``--steps``);
+2. train a ``cpu``-preset PointNav agent with dynamic obstacle augmentation (``--augment dyn:3``,
+   the paper's smallest count) on the 4 training scenes for ``--steps`` environment steps (default
+   400k; or ``--minutes`` of wall clock). 3 pedestrians, not the paper's 6 of its 8-scene studies:
+   procgen-mini's apartments are small, and with 6 pedestrians 76-83% of the training episodes ended
+   in a pedestrian collision and the agent learned nothing in 500k steps (held-out success 0.06,
+   against 0.48 with 3; ``results/learning/demo.md``);
 3. evaluate it deterministically on the 2 held-out val scenes, against the random and the
    always-forward baselines on the same episodes;
 4. write ``OUT/report.md``: the metric table, the learning curve, a trajectory image and a video of
@@ -39,9 +43,12 @@ def run(command: list[str], log: list[str]) -> float:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default="runs/demo", help="demo folder (default runs/demo)")
-    parser.add_argument("--minutes", type=float, default=6.0, help="training wall-clock budget (default 6)")
-    parser.add_argument("--steps", type=int, default=None, help="train exactly this many steps instead of --minutes")
-    parser.add_argument("--episodes", type=int, default=16, help="evaluation episodes per policy (default 16)")
+    parser.add_argument("--steps", type=int, default=400_000, help="training steps (default 400000)")
+    parser.add_argument(
+        "--minutes", type=float, default=None, help="train for this wall-clock budget instead of --steps"
+    )
+    parser.add_argument("--augment", default="dyn:3", help="training augmentation (default dyn:3)")
+    parser.add_argument("--episodes", type=int, default=50, help="evaluation episodes per policy (default 50)")
     parser.add_argument("--envs", type=int, default=16, help="training environments (default 16, the cpu preset)")
     parser.add_argument("--depth-size", type=int, default=64, help="depth frame side (default 64, the cpu preset)")
     parser.add_argument("--workers", type=int, default=2, help="environment / evaluation processes (default 2)")
@@ -49,8 +56,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--stop-box-warmup",
         type=int,
-        default=0,
-        help="steps before the stop box ends episodes (default 0: the cpu preset's 200k outlast the demo)",
+        default=100_000,
+        help="steps before the stop box ends episodes (default 100000; the cpu preset's 200k are sized for 2.4M)",
     )
     parser.add_argument("--config", default=None, help="extra run config YAML for policies train (tests)")
     args = parser.parse_args(argv)
@@ -63,7 +70,7 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     print(f"dynnav demo -> {out}  ({os.cpu_count()} CPU cores)", flush=True)
 
-    budget = ["--steps", str(args.steps)] if args.steps else ["--max-minutes", str(args.minutes), "--steps", "1e9"]
+    budget = ["--max-minutes", str(args.minutes), "--steps", "1e9"] if args.minutes else ["--steps", str(args.steps)]
     train = [
         "train",
         "--task",
@@ -73,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
         "--split",
         "train",
         "--augment",
-        "dyn:6",
+        args.augment,
         "--preset",
         "cpu",
         "--envs",
@@ -133,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
             commands,
         )
 
-    write_report(out, run_dir, commands, train_seconds, eval_seconds, time.perf_counter() - started)
+    write_report(out, run_dir, commands, train_seconds, eval_seconds, time.perf_counter() - started, args.augment)
     print(f"\nwrote {out / 'report.md'} ({(time.perf_counter() - started) / 60:.1f} min)")
     return 0
 
@@ -148,7 +155,7 @@ def verdict(results: dict[str, dict]) -> str:
     if success >= 0.5 and best <= 0.1:
         outcome = "it reaches the demo's goal (>= 0.5 with both baselines near 0)"
     elif success > best and success < 0.5:
-        outcome = "above the baselines, below the demo's goal of 0.5 (train longer: --minutes)"
+        outcome = "above the baselines, below the demo's goal of 0.5 (train longer: --steps)"
     elif success > best:
         outcome = "above the baselines, but a baseline scores above 0.1 (the episodes are too easy to tell)"
     else:
@@ -157,7 +164,13 @@ def verdict(results: dict[str, dict]) -> str:
 
 
 def write_report(
-    out: Path, run_dir: Path, commands: list[str], train_seconds: float, eval_seconds: float, total_seconds: float
+    out: Path,
+    run_dir: Path,
+    commands: list[str],
+    train_seconds: float,
+    eval_seconds: float,
+    total_seconds: float,
+    augment: str = "dyn:3",
 ) -> Path:
     sys.path.insert(0, str(REPO))
     from policies.evaluate.report import plot_learning_curve, read_progress, write_comparison_report
@@ -165,14 +178,16 @@ def write_report(
     results = {
         label: json.loads((out / folder / "metrics.json").read_text())
         for label, folder in (
-            ("trained agent (dyn:6)", "eval-agent"),
+            (f"trained agent ({augment})", "eval-agent"),
             ("random actions", "eval-random"),
             ("always forward", "eval-forward"),
         )
     }
     series = read_progress(run_dir)
     steps, updates = int(series["env_steps"][-1]), int(series["iteration"][-1])
-    curve = plot_learning_curve(run_dir, out / "learning_curve.png", title="PointNav, cpu preset, dyn:6 (procgen-mini)")
+    curve = plot_learning_curve(
+        run_dir, out / "learning_curve.png", title=f"PointNav, cpu preset, {augment} (procgen-mini)"
+    )
     trajectories = sorted((out / "eval-agent" / "trajectories").glob("*.png"))
     images = {"Learning curve (training episodes)": curve}
     if trajectories:
@@ -193,22 +208,22 @@ def write_report(
                 "trajectory, the goal and any pedestrians (10 frames/s).",
                 "",
             ]
-    agent = results["trained agent (dyn:6)"]
+    agent = results[f"trained agent ({augment})"]
     intro = [
         verdict(results),
         "",
         f"Trained for {steps:,} environment steps ({updates} PPO updates, {train_seconds / 60:.1f} min, "
         f"{steps / max(train_seconds, 1e-9):.0f} steps/s including setup) on the 4 training scenes of procgen-mini, "
-        f"with 6 pedestrians in every training episode (dynamic obstacle augmentation); evaluated "
+        f"with augmentation `{augment}` (`dyn:N`: N pedestrians in every training episode); evaluated "
         f"deterministically (Gaussian mean) on {agent['episodes']} fixed episodes of the 2 held-out val scenes "
         f"without pedestrians, like the baselines (same episodes, sha256 {agent['episodes_sha256'][:12]}).",
         "",
         f"Checkpoint: `{Path(agent['checkpoint']).relative_to(out)}`. Evaluation took {eval_seconds / 60:.1f} min; "
         f"the whole demo {total_seconds / 60:.1f} min on {os.cpu_count()} CPU cores.",
         "",
-        "A few minutes of CPU training is about 0.01-0.1% of the paper's 500M steps: expect a policy that has "
-        "started to move towards goals, not one that stops on them. The paper's protocol (3 seeds, checkpoint "
-        "chosen on val1, reported on val2) is `policies select RUN --on val1` then `policies eval RUN --split val2`.",
+        f"{steps:,} steps are {100 * steps / 500e6:.2g}% of the paper's 500M; one seed, no checkpoint selection. "
+        "The paper's protocol (3 seeds, checkpoint chosen on val1, reported on val2) is "
+        "`policies select RUN --on val1` then `policies eval RUN --split val2`.",
     ]
     appendix = [*film, "## Commands", "", *[f"    {command}" for command in commands], ""]
     return write_comparison_report(

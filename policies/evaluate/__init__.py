@@ -6,6 +6,7 @@
   :func:`select_checkpoint`, :func:`summarize`;
 - :mod:`policies.evaluate.report` - metric tables, learning curves, comparison reports;
 - :mod:`policies.evaluate.plots` - trajectory maps and depth GIFs;
+- :mod:`policies.evaluate.near_goal` - a policy's actions by goal distance (``tools/near_goal.py``);
 - :mod:`policies.evaluate.video` - episode videos (depth beside the top-down map, MP4 / GIF) and the frames
   of the Gymnasium envs' ``render()``.
 
