@@ -64,7 +64,7 @@ from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_sc
 from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
 from policies.evaluate.report import plot_learning_curves, read_progress, smooth  # noqa: E402
-from policies.evaluate.run import evaluate, select_checkpoint  # noqa: E402
+from policies.evaluate.run import bin_key, evaluate, select_checkpoint  # noqa: E402
 from policies.train.checkpoints import (  # noqa: E402
     average_checkpoints,
     averaged_path,
@@ -390,8 +390,7 @@ def report(env_config, policies: dict, folder: Path, prefix: str, workers: int, 
         for metric in ("success", "spl", "distance_to_goal", "collisions"):
             print(f"{prefix}{name}_{metric}: {summary['metrics'][metric]['mean']:.3f}", flush=True)
         for bin_name, figures in summary.get("by_geodesic", {}).items():  # "0-3m" -> success_geodesic_0_3m
-            key = bin_name.replace("-", "_").replace("+", "_plus")
-            print(f"{prefix}{name}_success_geodesic_{key}: {figures['success']:.3f}", flush=True)
+            print(f"{prefix}{name}_success_geodesic_{bin_key(bin_name)}: {figures['success']:.3f}", flush=True)
         summaries[name] = summary
     return summaries
 

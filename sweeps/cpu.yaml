@@ -32,8 +32,8 @@
 # shared machine (training 800k steps in 20-25 min, evaluations 7.6-9.9 min). val2 success 0.41 / 0.22
 # with 0 pedestrians, 0.00 / 0.13 with 6; on the trials' own training scenes 0.32 / 0.16 and 0.00 / 0.14.
 # So this size misses the regime it is meant for: the 2-scene baseline fits its training scenes no
-# better than unseen ones (their routes average 12 m), and with 6 pedestrians 60% of the training
-# episodes end in a collision. Size the full sweep with longer trials (the cpu preset's 2.4M steps,
+# better than unseen ones (their routes average 12 m), and with 6 pedestrians 53-60% of the
+# training episodes end in a collision. Size the full sweep with longer trials (the cpu preset's 2.4M steps,
 # ~3x the cost) before running it.
 name: cpu
 description: >

@@ -17,7 +17,7 @@ from collections import Counter
 from policies.errors import UsageError
 from policies.evaluate.near_goal import near_goal_profile, record_steps
 from policies.evaluate.request import EvalRequest
-from policies.evaluate.run import request_setup
+from policies.evaluate.run import bin_key, request_setup
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,10 +41,9 @@ def main(argv: list[str] | None = None) -> int:
     steps = record_steps(spec, env_config, range(request.episodes), request.seed)
     print(f"checkpoint: {request.checkpoint}")
     for name, figures in near_goal_profile(steps["distance"], steps["heading"], steps["actions"]).items():
-        key = name.replace("-", "_").replace("+", "_plus")
         for figure, value in figures.items():
             text = f"{value:.3f}" if isinstance(value, float) else str(value)
-            print(f"near_goal_{key}_{figure}: {text}")
+            print(f"near_goal_{bin_key(name)}_{figure}: {text}")
     for why, count in sorted(Counter(steps["terminations"].tolist()).items()):
         print(f"terminations_{why}: {count}")
     return 0

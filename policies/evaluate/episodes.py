@@ -25,7 +25,7 @@ import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
@@ -113,6 +113,7 @@ def run_episodes(
     keep: Sequence[int] = (),
     video: Sequence[int] = (),
     video_dir: str | None = None,
+    observe: Callable[[Mapping[str, np.ndarray], np.ndarray], None] | None = None,
 ) -> list[dict]:
     """Run episodes ``indices`` of ``env_config.episodes`` with one NavEnv; their records.
 
@@ -120,7 +121,9 @@ def run_episodes(
     those in ``keep`` also hold ``agent_xy`` (T+1, 2), ``goal_xy`` (2,) and, with pedestrians,
     ``pedestrian_xy`` (T+1, n, 2), meters, world frame, as lists. Episodes in ``video`` are recorded
     into ``video_dir/episode_XXXX.mp4`` (or ``.gif``, :class:`policies.evaluate.video.EpisodeRecorder`),
-    their records hold ``video``, the file's name; no frame is drawn for the others.
+    their records hold ``video``, the file's name; no frame is drawn for the others. ``observe(obs,
+    action)``, if given, is called with each observation and the action the policy takes on it
+    (in this process: :mod:`policies.evaluate.near_goal`).
     """
     from policies.envs import NavEnv
 
@@ -137,7 +140,10 @@ def run_episodes(
             if "pedestrian_positions" in info:
                 people.append(info["pedestrian_positions"][:, :2].tolist())
             while True:
-                obs, _, terminated, truncated, info = env.step(policy.act(obs))
+                action = policy.act(obs)
+                if observe is not None:
+                    observe(obs, action)
+                obs, _, terminated, truncated, info = env.step(action)
                 if recorder is not None:
                     recorder.add(obs, info)
                 if index in keep:

@@ -23,8 +23,8 @@ from typing import Sequence
 
 import numpy as np
 
-from policies.evaluate.episodes import PolicySpec, build_policy
-from scenekit.seeding import evaluation_episode_seed
+from policies.evaluate.episodes import PolicySpec, run_episodes
+from policies.evaluate.run import distance_bins
 
 DISTANCE_BINS = (0.0, 0.2, 0.5, 1.0)
 """Lower edges of :func:`near_goal_profile`'s goal-distance bins, meters (the last is open): inside
@@ -35,40 +35,26 @@ STOP_BOX = 0.1
 
 
 def record_steps(spec: PolicySpec, env_config, indices: Sequence[int], seed: int = 0) -> dict[str, np.ndarray]:
-    """Run episodes ``indices`` of ``env_config.episodes`` with one NavEnv and the policy of ``spec``.
+    """Run episodes ``indices`` of ``env_config.episodes`` as ``policies eval`` does
+    (:func:`~policies.evaluate.episodes.run_episodes`, one NavEnv in this process), recording each step.
 
     Returns ``distance`` (T,) goal distance the policy saw, meters; ``heading`` (T,) goal heading it
     saw, radians (0: straight ahead, positive to the left); ``actions`` (T, 2) its actions (linear,
-    angular) as output, normalized units; ``episode`` (T,) the index of each step's episode; and
-    ``terminations`` (one string per episode).
+    angular) as output, normalized units; and ``terminations`` (one string per episode).
     """
-    from policies.envs import NavEnv
+    states, actions = [], []
 
-    policy, env = build_policy(spec), NavEnv(env_config)
-    distance, heading, actions, episode, ends = [], [], [], [], []
-    try:
-        for index in indices:
-            reset_seed = evaluation_episode_seed(seed, index)
-            obs, info = env.reset(seed=reset_seed, options={"episode_index": int(index)})
-            policy.begin(reset_seed)
-            while True:
-                state, action = obs["state"], policy.act(obs)
-                distance.append(float(state[0]))
-                heading.append(math.atan2(float(state[2]), float(state[1])))
-                actions.append(np.asarray(action, dtype=np.float64)[:2])
-                episode.append(int(index))
-                obs, _, terminated, truncated, info = env.step(action)
-                if terminated or truncated:
-                    ends.append(str(info.get("termination")))
-                    break
-    finally:
-        env.close()
+    def observe(obs, action):
+        states.append(np.asarray(obs["state"][:3], dtype=np.float64))
+        actions.append(np.asarray(action, dtype=np.float64)[:2])
+
+    records = run_episodes(spec, env_config, indices, seed, observe=observe)
+    states = np.asarray(states).reshape(-1, 3)
     return {
-        "distance": np.asarray(distance),
-        "heading": np.asarray(heading),
+        "distance": states[:, 0],
+        "heading": np.arctan2(states[:, 2], states[:, 1]),
         "actions": np.asarray(actions).reshape(-1, 2),
-        "episode": np.asarray(episode),
-        "terminations": np.asarray(ends),
+        "terminations": np.asarray([str(r.get("termination")) for r in records]),
     }
 
 
@@ -94,15 +80,10 @@ def near_goal_profile(
         lengths = f"{len(distance)}, {len(heading)}, {len(actions)}"
         raise ValueError(f"distance, heading and actions differ in length: {lengths}")
     profile = {}
-    for k, low in enumerate(edges):
-        high = edges[k + 1] if k + 1 < len(edges) else math.inf
-        inside = (distance >= low) & (distance < high)
-        if not inside.any():
-            continue
+    for name, inside in distance_bins(distance, edges):
         linear, angular, towards = actions[inside, 0], actions[inside, 1], heading[inside]
         linear_in, angular_in = np.abs(linear) < STOP_BOX, np.abs(angular) < STOP_BOX
         spread = inside.sum() >= 3 and angular.std() > 0 and towards.std() > 0
-        name = f"{low:g}m+" if math.isinf(high) else f"{low:g}-{high:g}m"
         profile[name] = {
             "steps": int(inside.sum()),
             "linear": float(linear.mean()),

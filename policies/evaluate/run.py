@@ -50,29 +50,40 @@ GEODESIC_BINS = (0.0, 3.0, 6.0, 9.0)
 last bin is open): where success falls off with the route's length."""
 
 
-def geodesic_bin_name(low: float, high: float | None) -> str:
-    """The key of one ``by_geodesic`` bin: ``"0-3m"``, ..., ``"9m+"`` for the open last one."""
-    return f"{low:g}m+" if high is None else f"{low:g}-{high:g}m"
+def distance_bins(values: Sequence[float], edges: Sequence[float]):
+    """Yield ``(name, mask)`` for each non-empty bin ``[edges[k], edges[k + 1])`` of ``values`` (meters),
+    the last bin ``[edges[-1], inf)``; names ``"0-3m"``, ..., ``"9m+"``. NaN values fall in no bin."""
+    values = np.asarray(values, dtype=np.float64)
+    for k, low in enumerate(edges):
+        high = edges[k + 1] if k + 1 < len(edges) else math.inf
+        inside = (values >= low) & (values < high)
+        if inside.any():
+            yield (f"{low:g}m+" if math.isinf(high) else f"{low:g}-{high:g}m"), inside
+
+
+def bin_key(name: str) -> str:
+    """A :func:`distance_bins` name as a ``name: value`` line key part: ``"0-3m"`` -> ``"0_3m"``,
+    ``"9m+"`` -> ``"9m_plus"``."""
+    return name.replace("-", "_").replace("+", "_plus")
 
 
 def by_geodesic(records: Sequence[Mapping], edges: Sequence[float] = GEODESIC_BINS) -> dict:
     """Success and SPL by the start's geodesic distance: ``{bin name: {"episodes", "success", "spl"}}``.
 
-    Bins ``[edges[k], edges[k + 1])`` meters, the last ``[edges[-1], inf)``; records without a finite
-    ``geodesic_distance`` are left out, empty bins too (``{}`` when no record has the distance).
+    Bins of :func:`distance_bins`; records without a finite ``geodesic_distance`` are left out, empty
+    bins too (``{}`` when no record has the distance).
     """
-    distance = np.array([float(r.get("geodesic_distance", np.nan)) for r in records], dtype=np.float64)
-    bins = {}
-    for k, low in enumerate(edges):
-        high = edges[k + 1] if k + 1 < len(edges) else None
-        inside = [r for r, d in zip(records, distance) if d >= low and (high is None or d < high)]
-        if inside:
-            bins[geodesic_bin_name(low, high)] = {
-                "episodes": len(inside),
-                "success": float(np.mean([float(r.get("success", 0.0)) for r in inside])),
-                "spl": float(np.mean([float(r.get("spl", 0.0)) for r in inside])),
-            }
-    return bins
+    distance = [float(r.get("geodesic_distance", np.nan)) for r in records]
+    success = np.array([float(r.get("success", 0.0)) for r in records])
+    spl = np.array([float(r.get("spl", 0.0)) for r in records])
+    return {
+        name: {
+            "episodes": int(inside.sum()),
+            "success": float(success[inside].mean()),
+            "spl": float(spl[inside].mean()),
+        }
+        for name, inside in distance_bins(distance, edges)
+    }
 
 
 def summarize(records: Sequence[Mapping]) -> dict:
