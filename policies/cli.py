@@ -93,6 +93,14 @@ def _stop_probability(text: str) -> float:
     return value
 
 
+def _length(text: str) -> float:
+    """argparse type: a length in m, a finite number >= 0 (0: off)."""
+    value = _number(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a length in [0, inf) m, got {text!r}")
+    return value
+
+
 def _minutes(text: str) -> float:
     """argparse type: a time budget in (0, :data:`policies.config.MAX_MINUTES`] minutes."""
     value = _number(text)
@@ -146,6 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--stop-warmup",
         type=_steps("stop_warmup_steps"),
         help="environment steps before the learned stop is on (default: the preset's)",
+    )
+    p.add_argument(
+        "--goal-proximity",
+        type=_length,
+        help="beyond the paper: the state embedding also reads exp(-d / L) of the goal distance d, "
+        "L in m (e.g. 0.2); 0 = the paper's inputs (default: the preset's)",
     )
     p.add_argument(
         "--stop-box-warmup",
@@ -297,6 +311,8 @@ def run_config_of(args: argparse.Namespace):
         overrides["train"].setdefault("model", {})["aux"] = args.aux
     if getattr(args, "stop_prob", None) is not None:
         overrides["train"].setdefault("model", {})["stop_prob"] = args.stop_prob
+    if getattr(args, "goal_proximity", None) is not None:
+        overrides["train"].setdefault("model", {})["goal_proximity"] = args.goal_proximity
     merged = merge(merge(preset_defaults(preset), base), overrides)
     try:
         config = RunConfig.from_dict(merged)

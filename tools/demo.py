@@ -6,7 +6,9 @@
    400k; or ``--minutes`` of wall clock). 3 pedestrians, not the paper's 6 of its 8-scene studies:
    procgen-mini's apartments are small, and with 6 pedestrians 76-83% of the training episodes ended
    in a pedestrian collision and the agent learned nothing in 500k steps (held-out success 0.06,
-   against 0.48 with 3; ``results/learning/demo.md``);
+   against 0.48 with 3; ``results/learning/demo.md``). Beyond the paper, the agent's state also
+   reads exp(-d / 0.2 m) of the goal distance d (``--goal-proximity``): without it the demo's agent
+   spun in place on the goal and scored 0.00, with it 0.72 (same command, seed 0);
 3. evaluate it deterministically on the 2 held-out val scenes, against the random and the
    always-forward baselines on the same episodes;
 4. write ``OUT/report.md``: the metric table, the learning curve, a trajectory image and a video of
@@ -59,6 +61,12 @@ def main(argv: list[str] | None = None) -> int:
         default=100_000,
         help="steps before the stop box ends episodes (default 100000; the cpu preset's 200k are sized for 2.4M)",
     )
+    parser.add_argument(
+        "--goal-proximity",
+        type=float,
+        default=0.2,
+        help="the state also reads exp(-d / L) of the goal distance d (default 0.2 m; 0: the paper's inputs)",
+    )
     parser.add_argument("--config", default=None, help="extra run config YAML for policies train (tests)")
     args = parser.parse_args(argv)
 
@@ -95,6 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         str(args.checkpoint_every),
         "--stop-box-warmup",
         str(args.stop_box_warmup),
+        "--goal-proximity",
+        str(args.goal_proximity),
         "--data-dir",
         str(data),
         "--out",
@@ -140,7 +150,8 @@ def main(argv: list[str] | None = None) -> int:
             commands,
         )
 
-    write_report(out, run_dir, commands, train_seconds, eval_seconds, time.perf_counter() - started, args.augment)
+    total = time.perf_counter() - started
+    write_report(out, run_dir, commands, train_seconds, eval_seconds, total, args.augment, args.goal_proximity)
     print(f"\nwrote {out / 'report.md'} ({(time.perf_counter() - started) / 60:.1f} min)")
     return 0
 
@@ -171,6 +182,7 @@ def write_report(
     eval_seconds: float,
     total_seconds: float,
     augment: str = "dyn:3",
+    goal_proximity: float = 0.2,
 ) -> Path:
     sys.path.insert(0, str(REPO))
     from policies.evaluate.report import plot_learning_curve, read_progress, write_comparison_report
@@ -214,7 +226,14 @@ def write_report(
         "",
         f"Trained for {steps:,} environment steps ({updates} PPO updates, {train_seconds / 60:.1f} min, "
         f"{steps / max(train_seconds, 1e-9):.0f} steps/s including setup) on the 4 training scenes of procgen-mini, "
-        f"with augmentation `{augment}` (`dyn:N`: N pedestrians in every training episode); evaluated "
+        f"with augmentation `{augment}` (`dyn:N`: N pedestrians in every training episode)"
+        + (
+            f" and, beyond the paper, exp(-d / {goal_proximity:g} m) of the goal distance d as an input "
+            "(`--goal-proximity`)"
+            if goal_proximity > 0
+            else ""
+        )
+        + "; evaluated "
         f"deterministically (Gaussian mean) on {agent['episodes']} fixed episodes of the 2 held-out val scenes "
         f"without pedestrians, like the baselines (same episodes, sha256 {agent['episodes_sha256'][:12]}).",
         "",

@@ -211,6 +211,7 @@ NUMERIC_OPTIONS = {
         "--checkpoint-every": ("[1, 1e9]", ["0", "1e10", "inf"]),
         "--stop-warmup": ("[0, 1e12]", ["-1", "1e40", "nan"]),
         "--stop-prob": ("[0, 1)", ["1", "-0.1", "nan", "inf"]),
+        "--goal-proximity": ("[0, inf)", ["-0.2", "nan", "inf", "near"]),
         "--max-minutes": ("(0, 1e6]", ["0", "-1", "inf", "nan"]),
     },
     "eval": {

@@ -73,11 +73,13 @@ def test_stop_flags_reach_the_run_config(tmp_path):
     from policies.cli import build_parser, run_config_of
 
     argv = ["train", "--out", str(tmp_path / "r"), "--stop-prob", "0.02", "--stop-warmup", "3e5"]
-    config = run_config_of(build_parser().parse_args([*argv, "--stop-box-warmup", "2e5"]))
+    config = run_config_of(build_parser().parse_args([*argv, "--stop-box-warmup", "2e5", "--goal-proximity", "0.2"]))
     assert (config.train.model.stop_prob, config.train.stop_warmup_steps) == (0.02, 300_000)
+    assert config.train.model.goal_proximity == 0.2
     assert config.train.stop_box_warmup_steps == 200_000
     plain = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r")]))
     assert (plain.train.model.stop_prob, plain.train.stop_warmup_steps) != (0.02, 300_000)
+    assert plain.train.model.goal_proximity == 0.0  # the paper's inputs unless asked
     assert plain.train.stop_box_warmup_steps == 200_000  # the cpu preset's guard (issue 13's run R)
     paper = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r"), "--preset", "paper"]))
     assert paper.train.stop_box_warmup_steps == 0  # the paper: the box stops from the start

@@ -45,8 +45,10 @@ def test_the_demo_runs_its_commands_and_writes_the_report(tmp_path):
     report = (out / "report.md").read_text()
     assert "**Held-out success: " in report and "| trained agent (dyn:3) | 1 |" in report
     assert "| random actions | 1 |" in report and "| always forward | 1 |" in report
+    assert "--goal-proximity 0.2" in report and "exp(-d / 0.2 m) of the goal distance" in report
     assert "--stop-box-warmup 100000" in report  # the cpu preset's 200k-step warm-up is sized for 2.4M steps
     for name in ("learning_curve.png", "trajectory.png"):
         assert f"]({name})" in report and (out / name).stat().st_size > 1000
     config = yaml.safe_load((out / "train" / "config.yaml").read_text())
     assert config["train"]["stop_box_warmup_steps"] == 100_000 and config["augment"] == "dyn:3"
+    assert config["train"]["model"]["goal_proximity"] == 0.2  # the demo's agent stops with it (demo.md)
