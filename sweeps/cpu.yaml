@@ -28,13 +28,14 @@
 # Pilot (Finding 1's smallest cell: 2 scenes, 0 against 6 pedestrians, 3 seeds each; ~3.4 h):
 #   policies sweep sweeps/cpu.yaml --out sweeps/cpu --only num_train_scenes=2 --only augment=none
 #   policies report sweeps/cpu --out results/cpu
-# Measured (2026-12-22, seeds 0 and 1 of both arms; results/cpu/report.md): 27.5-35.3 min a trial on a
-# shared machine (training 800k steps in 20-25 min, evaluations 7.6-9.9 min). val2 success 0.41 / 0.22
-# with 0 pedestrians, 0.00 / 0.13 with 6; on the trials' own training scenes 0.32 / 0.16 and 0.00 / 0.14.
-# So this size misses the regime it is meant for: the 2-scene baseline fits its training scenes no
-# better than unseen ones (their routes average 12 m), and with 6 pedestrians 53-60% of the
-# training episodes end in a collision. Size the full sweep with longer trials (the cpu preset's 2.4M steps,
-# ~3x the cost) before running it.
+# Measured (2026-12-22, 3 seeds of both arms; results/cpu/report.md): 25.3-35.3 min a trial (training
+# 800k steps in 17-25 min, evaluations 7.6-9.9 min; mean 28.1 min with 0 pedestrians, 33.8 with 6).
+# val2 success 0.41 / 0.22 / 0.10 with 0 pedestrians, 0.00 / 0.13 / 0.00 with 6; on the trials' own
+# training scenes 0.32 / 0.16 / 0.08 and 0.00 / 0.14 / 0.00. So this size misses the regime it is meant
+# for: the 2-scene baseline fits its training scenes no better than unseen ones (their routes average
+# 12 m of the 25 m that 500 steps can drive), and with 6 pedestrians 53-60% of the training episodes
+# end in a collision. Size the full sweep with longer trials (the cpu preset's 2.4M steps, ~3x the
+# cost) or routes matched to the driving budget before running it.
 name: cpu
 description: >
   Findings 1-5 on procgen-scan with the cpu preset: 2 against 16 training scenes with and without 6
