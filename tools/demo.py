@@ -221,19 +221,18 @@ def write_report(
                 "",
             ]
     agent = results[f"trained agent ({augment})"]
+    inputs = (
+        f" and, beyond the paper, exp(-d / {goal_proximity:g} m) of the goal distance d as an input"
+        " (`--goal-proximity`)"
+        if goal_proximity > 0
+        else ""
+    )
     intro = [
         verdict(results),
         "",
         f"Trained for {steps:,} environment steps ({updates} PPO updates, {train_seconds / 60:.1f} min, "
         f"{steps / max(train_seconds, 1e-9):.0f} steps/s including setup) on the 4 training scenes of procgen-mini, "
-        f"with augmentation `{augment}` (`dyn:N`: N pedestrians in every training episode)"
-        + (
-            f" and, beyond the paper, exp(-d / {goal_proximity:g} m) of the goal distance d as an input "
-            "(`--goal-proximity`)"
-            if goal_proximity > 0
-            else ""
-        )
-        + "; evaluated "
+        f"with augmentation `{augment}` (`dyn:N`: N pedestrians in every training episode){inputs}; evaluated "
         f"deterministically (Gaussian mean) on {agent['episodes']} fixed episodes of the 2 held-out val scenes "
         f"without pedestrians, like the baselines (same episodes, sha256 {agent['episodes_sha256'][:12]}).",
         "",
