@@ -5,14 +5,15 @@ depth on one thread per env) over worker processes, on one generated scan apartm
 ``apt_000``, cached under ``runs/bench/data``), driving policies.train's runner (rsl-rl 5.5.1
 PPO, DD-PPO settings, 128 steps per rollout). Cases:
 
-- ``cpu`` preset: 64x64 depth, 16 envs, 2 workers (the demo's settings);
-- ``paper`` preset: ResNet-18 + 2x LSTM 512, 128x128 depth, 8 envs, one worker per core (at most 8),
+- ``cpu`` preset: its depth side (``PRESETS``; 64x64), 16 envs, 2 workers (the demo's settings);
+- ``paper`` preset: ResNet-18 + 2x LSTM 512, its depth side (128x128), 8 envs, one worker per core (at most 8),
   few updates (on a CPU one update takes about a minute);
 
 on the CPU and, when CUDA is available, with the learner on the GPU (the environments stay on CPU).
 For the cpu preset the same case is also run with the bf16 encoder (``_bf16``,
 ``ModelConfig.precision``), and ``ratio_bf16_vs_fp32_cpu_preset`` compares the two (same process,
-same machine load).
+same machine load). ``--sizes 48`` adds the cpu preset at other frame sides (``_d48``, interleaved),
+with ``ratio_d48_vs_d64_cpu_preset``.
 ``--repeats R`` runs R interleaved rounds of a case's variants and prints each variant's median round
 (lower median for even R) plus ``..._min`` / ``..._max`` of its rate: this VM's speed drifts by
 10-20% over minutes, more than the variants differ.
@@ -31,6 +32,7 @@ rate at which that work would just fill every core, whatever the overlap),
 ``--threads N``: N in both). ``loadavg_1min`` says how busy the machine was.
 
     .venv/bin/python bench/train_throughput.py [--cases cpu,paper] [--updates N] [--device cpu|cuda|all]
+                                               [--sizes 48] [--repeats R]
 """
 
 from __future__ import annotations
@@ -47,14 +49,17 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import torch  # noqa: E402
 
-from policies.config import ModelConfig, TrainConfig  # noqa: E402
+from policies.config import MIN_DEPTH_SIZE, PRESETS, ModelConfig, TrainConfig  # noqa: E402
 from policies.envs.factory import ShardedEnvFactory  # noqa: E402
 from policies.envs.scenes import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
 from policies.envs.vec_env import VecNavEnv  # noqa: E402
 from policies.train.loop import PhaseThreads, build_runner  # noqa: E402
 
-CASES = {"cpu": (64, 16, 2, 3), "paper": (128, 8, min(8, os.cpu_count() or 1), 1)}
-"""preset -> (frame side px, envs, workers, measured updates by default)."""
+CASES = {
+    "cpu": (PRESETS["cpu"]["run"]["depth_size"], 16, 2, 3),
+    "paper": (PRESETS["paper"]["run"]["depth_size"], 8, min(8, os.cpu_count() or 1), 1),
+}
+"""preset -> (frame side px: the preset's ``depth_size``, envs, workers, measured updates by default)."""
 
 
 def make_env(scenes, size: int, num_envs: int, workers: int) -> VecNavEnv:
@@ -74,9 +79,18 @@ def env_only(env: VecNavEnv, seconds: float) -> float:
 
 
 def measure(
-    scenes, preset: str, device: str, updates: int, env_seconds: float, threads: int, precision: str = "fp32"
+    scenes,
+    preset: str,
+    device: str,
+    updates: int,
+    env_seconds: float,
+    threads: int,
+    precision: str = "fp32",
+    size: int | None = None,
 ) -> dict:
-    size, num_envs, workers, _ = CASES[preset]
+    """The figures of one case (module docstring); ``size`` the frame side in px (default: the preset's)."""
+    default_size, num_envs, workers, _ = CASES[preset]
+    size = size or default_size
     cores = os.cpu_count() or 1
     collect_threads, update_threads = (threads, threads) if threads else (max(1, cores - workers), cores)
     torch.set_num_threads(update_threads)  # as policies train
@@ -152,6 +166,12 @@ def main() -> int:
     parser.add_argument("--data-dir", default="runs/bench/data", help="where the apartment is generated")
     parser.add_argument("--no-variants", action="store_true", help="skip the cpu preset's bf16 variant")
     parser.add_argument(
+        "--sizes",
+        default="",
+        help="more frame sides (px) to run the cpu preset at, comma separated, as variants _d<px> "
+        "interleaved with the preset's own (e.g. 48)",
+    )
+    parser.add_argument(
         "--threads",
         type=int,
         default=0,
@@ -167,6 +187,12 @@ def main() -> int:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
+    try:
+        sizes = [int(n) for n in args.sizes.split(",") if n.strip()]
+    except ValueError:
+        parser.error(f"--sizes: expected comma-separated ints, got {args.sizes!r}")
+    if any(n < MIN_DEPTH_SIZE for n in sizes):
+        parser.error(f"--sizes: every side must be >= {MIN_DEPTH_SIZE} px, got {args.sizes!r}")
     devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
     devices = [d for d in devices if d == "cpu" or torch.cuda.is_available()]
     scenes = prepare_scenes(resolve_scenes("procgen-mini", "train", args.data_dir, limit=1), progress=False)
@@ -174,12 +200,14 @@ def main() -> int:
     for preset in args.cases.split(","):
         for device in devices:
             name = f"{preset}_preset" + ("" if device == "cpu" else "_cuda")
-            variants = [("", "fp32")]
+            variants = [("", "fp32", None)]
             if preset == "cpu" and device == "cpu" and not args.no_variants:
-                variants += [("_bf16", "bf16")]
-            rounds = {tag: [] for tag, _ in variants}
+                variants += [("_bf16", "bf16", None)]
+            if preset == "cpu":
+                variants += [(f"_d{px}", "fp32", px) for px in sizes if px != CASES[preset][0]]
+            rounds = {tag: [] for tag, _, _ in variants}
             for _ in range(args.repeats):  # interleaved: a drift of the machine's speed hits every variant alike
-                for tag, precision in variants:
+                for tag, precision, px in variants:
                     rounds[tag].append(
                         measure(
                             scenes,
@@ -189,6 +217,7 @@ def main() -> int:
                             args.env_seconds,
                             args.threads,
                             precision,
+                            px,
                         )
                     )
             rates = {}
@@ -203,6 +232,9 @@ def main() -> int:
                     print(f"train_steps_per_s_{name}{tag}_max: {results[-1]['train_steps_per_s']:.1f}")
             if "_bf16" in rates:
                 print(f"ratio_bf16_vs_fp32_{name}: {rates['_bf16'] / rates['']:.2f}", flush=True)
+            for tag in rates:
+                if tag.startswith("_d"):
+                    print(f"ratio{tag}_vs_d{CASES[preset][0]}_{name}: {rates[tag] / rates['']:.2f}", flush=True)
     print(f"loadavg_1min: {os.getloadavg()[0]:.2f}")
     return 0
 
