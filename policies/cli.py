@@ -101,6 +101,15 @@ def _length(text: str) -> float:
     return value
 
 
+def _route_cap(text: str) -> float:
+    """argparse type: the longest start-goal geodesic of episodes, a finite number of m above 1 (Habitat's
+    shortest route, ``scenekit.EpisodeSettings.min_geodesic``)."""
+    value = _number(text)
+    if not (math.isfinite(value) and value > 1):
+        raise argparse.ArgumentTypeError(f"expected a length in (1, inf) m, got {text!r}")
+    return value
+
+
 def _minutes(text: str) -> float:
     """argparse type: a time budget in (0, :data:`policies.config.MAX_MINUTES`] minutes."""
     value = _number(text)
@@ -168,6 +177,12 @@ def build_parser() -> argparse.ArgumentParser:
         "(until then it drives slowly; default: the preset's, 0)",
     )
     p.add_argument(
+        "--max-geodesic",
+        type=_route_cap,
+        help="beyond the paper: training episodes' longest start-goal geodesic in m (default: Habitat's 30; "
+        "500 steps at 0.5 m/s drive 25 m)",
+    )
+    p.add_argument(
         "--checkpoint-every", type=_integer("checkpoint_every"), help="updates between checkpoints (cpu 10, paper 50)"
     )
     p.add_argument("--config", help="a run config YAML (e.g. another run's config.yaml); flags override it")
@@ -229,6 +244,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument(
             "--episodes-file", help="Habitat PointNav json.gz to use instead of generated episodes (all of them)"
         )
+        p.add_argument(
+            "--max-geodesic",
+            type=_route_cap,
+            help="generated episodes' longest start-goal geodesic in m (default: Habitat's 30, whatever the "
+            "run trained on; not with --episodes-file)",
+        )
         p.add_argument("--workers", type=_integer("workers"), default=2, help="evaluation processes (default 2)")
         p.add_argument("--data-dir", help="generated scenes and navmesh caches (default: the run's or runs/data)")
         p.add_argument("--sim", help="motion model: kinematic or dynamic (the iGibson side); default: the run's")
@@ -287,6 +308,7 @@ def run_config_of(args: argparse.Namespace):
         "learner_threads": args.threads,
         "sim": args.sim,
         "pedestrian_model": args.pedestrian_model,
+        "max_geodesic": getattr(args, "max_geodesic", None),
     }
     train = {
         "total_steps": args.steps,

@@ -566,6 +566,11 @@ class RunConfig:
     sim : the motion model, "kinematic" (Habitat-like sliding, the paper's training) or "dynamic" (the
         iGibson-like wheeled robot, its camera and objects: ``policies.envs.scenes.nav_env_config``).
     pedestrian_model : "paper" (back-and-forth walkers, the augmentation) or "orca" (``crowd.orca``).
+    max_geodesic : longest start-goal geodesic of the training episodes, meters, above
+        ``EpisodeSettings.min_geodesic`` (1 m); None: Habitat's 30 m (``scenekit.EpisodeSettings``).
+        Beyond the paper: 500 steps at 0.5 m/s drive at most 25 m, so a cap matches the routes to what
+        an episode can drive. It shapes training only; evaluations pick their own (``policies eval
+        --max-geodesic``), so fixed evaluation episodes stay the same whatever the run trained on.
     train : the PPO run (``train.out_dir`` is the run folder).
     """
 
@@ -582,6 +587,7 @@ class RunConfig:
     data_dir: str = "runs/data"
     sim: str = "kinematic"
     pedestrian_model: str = "paper"
+    max_geodesic: float | None = None
 
     def __post_init__(self) -> None:
         from crowd.orca import PEDESTRIAN_MODELS
@@ -606,6 +612,8 @@ class RunConfig:
         for name in ("depth_size", "workers", "num_train_scenes", "learner_threads"):
             if getattr(self, name) is not None or name in ("depth_size", "workers"):
                 _check_range(self, name)
+        if self.max_geodesic is not None:
+            self.max_geodesic = check_max_geodesic("RunConfig", self.max_geodesic)
         stack = self.augment_stack()
         self.augment = str(stack)
         most = INT_RANGES["pedestrians"][1]
@@ -620,6 +628,12 @@ class RunConfig:
                 f"depth_size {self.depth_size} with augment {self.augment!r}: the encoder would see "
                 f"{seen[0]}x{seen[1]} frames, below {MIN_DEPTH_SIZE}x{MIN_DEPTH_SIZE}; use a larger depth_size"
             )
+
+    def episode_settings(self):
+        """The training episodes' rules (``scenekit.EpisodeSettings``: Habitat's, ``max_geodesic`` applied)."""
+        from scenekit.episodes import EpisodeSettings
+
+        return EpisodeSettings() if self.max_geodesic is None else EpisodeSettings(max_geodesic=self.max_geodesic)
 
     def augment_stack(self):
         """The parsed augmentation (``augment.AugmentStack``; curricula span ``train.total_steps``)."""
@@ -673,6 +687,15 @@ class RunConfig:
             return self.learner_threads, self.learner_threads
         cores = os.cpu_count() or 1
         return (max(1, cores - self.workers) if self.workers else cores), cores
+
+
+def check_max_geodesic(owner: str, value: object) -> float:
+    """``float(value)`` if it is a route cap above ``EpisodeSettings.min_geodesic`` (1 m), finite, meters;
+    else ConfigError("OWNER.max_geodesic: expected a number in (1, inf), got VALUE")."""
+    from scenekit.episodes import EpisodeSettings
+    from scenekit.settings import check_real
+
+    return check_real(owner, "max_geodesic", value, EpisodeSettings.min_geodesic, math.inf, ConfigError, True, True)
 
 
 RESUMABLE_FIELDS = (

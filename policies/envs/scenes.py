@@ -214,9 +214,11 @@ def nav_env_config(
     episodes: str | Path | None = None,
     sim: str = "kinematic",
     pedestrian_model: str = "paper",
+    episode_settings=None,
 ):
     """The NavEnvConfig of ``scenes``: square depth frames of ``depth_size`` pixels, one render thread,
-    Habitat-rule episodes sampled on the fly or read from ``episodes`` in file order (evaluation).
+    episodes sampled on the fly under ``episode_settings`` (``scenekit.EpisodeSettings``; None:
+    Habitat's rules) or read from ``episodes`` in file order (evaluation).
 
     ``pedestrians`` None: the task's default (pointnav 0, socialnav 3). ``sim`` "dynamic" is the
     iGibson side (:mod:`policies.envs.dynamic_world`): the wheeled robot, the challenge's camera
@@ -225,6 +227,7 @@ def nav_env_config(
     """
     from policies.envs import NavEnvConfig
     from policies.envs.interactive import InteractiveSettings
+    from scenekit.episodes import EpisodeSettings
     from scenekit.render.depth import DepthSensorSettings
 
     depth = DepthSensorSettings(width=depth_size, height=depth_size, num_threads=1)
@@ -242,19 +245,29 @@ def nav_env_config(
         camera="challenge" if dynamic else "config",
         interactive=InteractiveSettings.challenge() if dynamic else InteractiveSettings(),
         pedestrian_model=pedestrian_model,
+        episode_settings=episode_settings or EpisodeSettings(),
     )
 
 
-def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | Path, progress: bool = True) -> Path:
+def evaluation_episodes(
+    scenes: SceneSet,
+    count: int,
+    seed: int,
+    folder: str | Path,
+    progress: bool = True,
+    max_geodesic: float | None = None,
+) -> Path:
     """The file of ``count`` fixed evaluation episodes over ``scenes``, generated on first use.
 
     Scene ``k`` (sorted ids) gets ``count // n`` episodes, the first ``count % n`` scenes one more;
     each scene's episodes come from ``scenekit.seeding.scene_sequence(seed, scene_id)`` under Habitat's
-    rules, so the file is the same bit for bit for the same (scenes, split, seed, count), whichever
-    checkpoint or baseline is evaluated. Cached as
-    ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz`` (scenes must be prepared).
+    rules (``max_geodesic``: routes of at most that many meters instead of 30), so the file is the same
+    bit for bit for the same (scenes, split, seed, count, max_geodesic), whichever checkpoint or
+    baseline is evaluated. Cached as ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz``, with
+    ``-max<M>m`` before ``.json.gz`` when capped (scenes must be prepared).
     """
-    from scenekit.episodes import EpisodeError, generate_episodes, save_episodes
+    from policies.config import check_max_geodesic
+    from scenekit.episodes import EpisodeError, EpisodeSettings, generate_episodes, save_episodes
     from scenekit.navmesh import NavMeshSettings
     from scenekit.navmesh.cache import ensure_navmesh
 
@@ -263,7 +276,12 @@ def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | P
     scope = (
         "" if len(scenes.scene_ids) == 1 else f"-{hashlib.sha256(','.join(scenes.scene_ids).encode()).hexdigest()[:6]}"
     )
-    path = Path(folder) / f"{scenes.label}-{scenes.split}{scope}-seed{seed}-n{count}.json.gz"
+    settings = EpisodeSettings()
+    cap = ""
+    if max_geodesic is not None:
+        settings = EpisodeSettings(max_geodesic=check_max_geodesic("evaluation episodes", max_geodesic))
+        cap = f"-max{settings.max_geodesic:g}m"
+    path = Path(folder) / f"{scenes.label}-{scenes.split}{scope}-seed{seed}-n{count}{cap}.json.gz"
     if path.is_file():
         return path
     n = len(scenes.scene_ids)
@@ -278,7 +296,7 @@ def evaluation_episodes(scenes: SceneSet, count: int, seed: int, folder: str | P
             _, navmesh = ensure_navmesh(mesh, NavMeshSettings(), scenes.navmesh_dir)
             rng = np.random.default_rng(scene_sequence(seed, scene_id))
             try:
-                episodes += generate_episodes(navmesh, Path(mesh).name, wanted, rng, first_id=len(episodes))
+                episodes += generate_episodes(navmesh, Path(mesh).name, wanted, rng, settings, first_id=len(episodes))
             except EpisodeError as error:
                 raise ConfigError(f"evaluation episodes: {error}") from None
         save_episodes(episodes, path)

@@ -15,7 +15,7 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from policies.config import INT_RANGES, RunConfig
+from policies.config import INT_RANGES, RunConfig, check_max_geodesic
 from policies.envs.scenes import resolve_scenes
 from policies.envs.tasks import TASKS
 from policies.errors import ConfigError, UsageError
@@ -92,12 +92,15 @@ class EvalRequest:
     sim: str = "kinematic"
     pedestrian_model: str = "paper"
     average_last: int = 0
+    max_geodesic: float | None = None
 
     def __post_init__(self) -> None:
         for name in ("episodes", "pedestrians", "seed", "workers", "plots", "video", "depth_size", "average_last"):
             if getattr(self, name) is not None or name != "pedestrians":
                 low, high = INT_RANGES[name]
                 check_int("EvalRequest", name, getattr(self, name), low, high, ConfigError)
+        if self.max_geodesic is not None:
+            self.max_geodesic = check_max_geodesic("EvalRequest", self.max_geodesic)
 
     @classmethod
     def from_args(cls, args, select: bool) -> EvalRequest:
@@ -133,6 +136,11 @@ class EvalRequest:
                     f"--episodes {args.episodes} and --episodes-file {args.episodes_file}: give one (the file's "
                     "episodes are all run; --episodes sets how many are generated without it)"
                 )
+            if getattr(args, "max_geodesic", None) is not None:
+                raise UsageError(
+                    f"--max-geodesic {args.max_geodesic:g} and --episodes-file {args.episodes_file}: give one "
+                    "(the cap shapes generated episodes; the file's are run as they are)"
+                )
             check_episodes_file(args.episodes_file)
         average_last = (getattr(args, "average_last", None) or 0) if select else 0
         if average_last and not 2 <= average_last <= len(checkpoints(run_dir)):
@@ -156,6 +164,8 @@ class EvalRequest:
         )
         suffix += "" if sim == (run.sim if run else "kinematic") else f"-{sim}"
         suffix += "" if pedestrian_model == (run.pedestrian_model if run else "paper") else f"-{pedestrian_model}"
+        max_geodesic = getattr(args, "max_geodesic", None)
+        suffix += "" if max_geodesic is None else f"-max{max_geodesic:g}m"
         if select:
             out = run_dir / "eval" / f"select-{split}{suffix}"
         elif getattr(args, "out", None):
@@ -187,6 +197,7 @@ class EvalRequest:
             note=note,
             sim=sim,
             pedestrian_model=pedestrian_model,
+            max_geodesic=max_geodesic,
         )
 
 

@@ -293,7 +293,7 @@ def _world_size(request: EvalRequest) -> int:
 def _prepare(request: EvalRequest):
     scenes = prepare_scenes(resolve_scenes(request.scenes, request.split, request.data_dir), progress=not request.quiet)
     episodes = request.episodes_file or evaluation_episodes(
-        scenes, request.episodes, request.seed, _episodes_folder(request)
+        scenes, request.episodes, request.seed, _episodes_folder(request), max_geodesic=request.max_geodesic
     )
     env_config = nav_env_config(
         scenes,

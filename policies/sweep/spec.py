@@ -11,6 +11,8 @@
       envs: 2                       # optional, as the train flags: envs, workers, checkpoint_every,
       workers: 0                    #   depth_size, device, threads (default: the preset's)
       data_dir: runs/data
+      max_geodesic: 15              # optional: routes of at most 15 m (default Habitat's 30) in training,
+                                    #   the val1 selection and every evaluation that sets none of its own
       config: {train: {...}}        # optional run-config overrides (`policies train --config`)
     resources: {cpus: 2, gpus: 0}   # what one trial asks Ray for
     protocol:
@@ -83,6 +85,9 @@ AXES = ("task", "num_train_scenes", "pedestrians", "augment", "seed")
 PRIMARY = "val2"
 """The evaluation every trial gets: its own task on val2 (the paper's report split)."""
 
+LATER_SETTINGS = ("max_geodesic",)
+"""Evaluation settings added after sweep folders existed: left unset, :meth:`SweepSpec.comparable` omits them."""
+
 TRIAL_SCENES = "trial"
 """``EvaluationSpec.scenes`` / ``task`` value meaning the trial's own (training scenes, task)."""
 
@@ -103,6 +108,9 @@ class FixedSettings:
     envs, workers, checkpoint_every, depth_size, device, threads : the train flags of those names;
         None: the preset's.
     data_dir : generated scenes and navmesh caches, default "runs/data".
+    max_geodesic : longest start-goal geodesic, meters (> 1), of the training episodes (``policies train
+        --max-geodesic``), of the val1 selection's and of each evaluation's that names none
+        (:class:`EvaluationSpec`); None: Habitat's 30 m.
     config : run-config overrides as a nested mapping (written as ``policies train --config``).
     """
 
@@ -116,12 +124,14 @@ class FixedSettings:
     device: str | None = None
     threads: int | None = None
     data_dir: str = "runs/data"
+    max_geodesic: float | None = None
     config: Mapping = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from policies.config import PRESETS
 
         check_int("fixed", "steps", self.steps, 1, math.inf, SpecError)
+        _check_route_cap("fixed", self.max_geodesic)
         for name in ("envs", "checkpoint_every", "depth_size", "threads"):
             if getattr(self, name) is not None:
                 check_int("fixed", name, getattr(self, name), 1, math.inf, SpecError)
@@ -160,6 +170,8 @@ class EvaluationSpec:
     sim : ``policies eval --sim``: "kinematic" (the Habitat-like sliding agent; default) or "dynamic"
         (the iGibson-like LoCoBot with the challenge camera). A spec file's default is the training's.
     pedestrian_model : ``--pedestrian-model``: "paper" (default) or "orca"; in a spec file, the training's.
+    max_geodesic : ``--max-geodesic``: longest start-goal geodesic of the episodes, meters (> 1); None:
+        Habitat's 30 m. In a spec file, ``fixed.max_geodesic`` unless given.
     """
 
     name: str
@@ -170,6 +182,7 @@ class EvaluationSpec:
     episodes: int | None = None
     sim: str = "kinematic"
     pedestrian_model: str = "paper"
+    max_geodesic: float | None = None
 
     def __post_init__(self) -> None:
         from policies.envs.tasks import TASKS
@@ -187,6 +200,15 @@ class EvaluationSpec:
         check_choice(
             f"evaluations.{self.name}", "pedestrian_model", self.pedestrian_model, _pedestrian_models(), SpecError
         )
+        _check_route_cap(f"evaluations.{self.name}", self.max_geodesic)
+
+
+def _check_route_cap(where: str, value: object) -> None:
+    """A ``max_geodesic`` is None or a finite number of meters above Habitat's shortest route (1 m)."""
+    from scenekit.episodes import EpisodeSettings
+
+    if value is not None:
+        check_real(where, "max_geodesic", value, EpisodeSettings.min_geodesic, math.inf, SpecError, True, True)
 
 
 def _sims() -> tuple[str, ...]:
@@ -342,7 +364,7 @@ class Trial:
         argv = ["train", "--task", self.task, "--scenes", fixed.scenes, "--split", "train"]
         argv += ["--num-train-scenes", str(self.num_train_scenes), "--augment", self.augment_stack]
         argv += ["--preset", fixed.preset, "--steps", str(fixed.steps), "--seed", str(self.seed)]
-        for name in ("envs", "workers", "checkpoint_every", "depth_size", "device", "threads"):
+        for name in ("envs", "workers", "checkpoint_every", "depth_size", "device", "threads", "max_geodesic"):
             value = getattr(fixed, name)
             if value is not None:
                 argv += [f"--{name.replace('_', '-')}", str(value)]
@@ -368,7 +390,12 @@ class SweepSpec:
         for grid in self.grids:
             names = [e.name for e in self.protocol.evaluations] if grid.evaluations is None else grid.evaluations
             extra = tuple(self.protocol.evaluation(name) for name in names)
-            primary = EvaluationSpec(PRIMARY, sim=self.fixed.sim, pedestrian_model=self.fixed.pedestrian_model)
+            primary = EvaluationSpec(
+                PRIMARY,
+                sim=self.fixed.sim,
+                pedestrian_model=self.fixed.pedestrian_model,
+                max_geodesic=self.fixed.max_geodesic,
+            )
             for values in itertools.product(*(getattr(grid, axis) for axis in AXES)):
                 trial = Trial(*values, grids=(grid.name,), evaluations=(primary, *extra))
                 if trial.id in merged:
@@ -400,6 +427,10 @@ class SweepSpec:
         """The parts of the spec a rerun into the same folder must keep (``fixed`` but ``data_dir``, ``protocol``)."""
         fixed = {f.name: plain_data(getattr(self.fixed, f.name)) for f in fields(self.fixed) if f.name != "data_dir"}
         protocol = {f.name: plain_data(getattr(self.protocol, f.name)) for f in fields(self.protocol)}
+        # a setting added later and left unset is not recorded: a folder made before it existed stays comparable
+        protocol["evaluations"] = [
+            {k: v for k, v in e.items() if not (k in LATER_SETTINGS and v is None)} for e in protocol["evaluations"]
+        ]
         return {"fixed": fixed, "protocol": protocol}
 
 
@@ -467,6 +498,7 @@ def _evaluation(name: object, data: object, fixed: FixedSettings) -> EvaluationS
         raise SpecError(f"evaluations.{name}: the key names the evaluation; drop its 'name'")
     values.setdefault("sim", fixed.sim)
     values.setdefault("pedestrian_model", fixed.pedestrian_model)
+    values.setdefault("max_geodesic", fixed.max_geodesic)
     return EvaluationSpec(name=name, **values)
 
 

@@ -10,7 +10,7 @@ In order (each skipped when ``status.json`` records it done):
 3. ``select`` - ``policies select TRIAL/candidates --on val1`` (best success, then SPL, then the
    later; candidates already evaluated are not run again) -> ``candidates/selected.json``;
 4. ``eval:NAME`` for ``val2`` and each extra evaluation - ``policies eval TRIAL/candidates
-   --checkpoint selected --sim SIM --pedestrian-model MODEL`` into ``TRIAL/eval/NAME``
+   --checkpoint selected --sim SIM --pedestrian-model MODEL [--max-geodesic M]`` into ``TRIAL/eval/NAME``
    (:meth:`CliTrialRunner.eval_argv`).
 
 Each command's output goes to ``TRIAL/logs/<stage>.log``, headed by the command line. The
@@ -163,6 +163,8 @@ class CliTrialRunner:
             return
         argv = ["select", str(folder / "candidates"), "--on", "val1", "--episodes", str(self.protocol.val1_episodes)]
         argv += ["--workers", str(self.protocol.eval_workers), "--seed", "0", "--data-dir", self.fixed.data_dir]
+        if self.fixed.max_geodesic is not None:
+            argv += ["--max-geodesic", str(self.fixed.max_geodesic)]
         self._command("select", [*argv, "--quiet"], folder, status)
         status.end_stage("select")
 
@@ -189,6 +191,8 @@ class CliTrialRunner:
         argv += ["--data-dir", self.fixed.data_dir, "--out", str(folder / "eval" / evaluation.name), "--quiet"]
         if evaluation.pedestrians is not None:
             argv += ["--pedestrians", str(evaluation.pedestrians)]
+        if evaluation.max_geodesic is not None:
+            argv += ["--max-geodesic", str(evaluation.max_geodesic)]
         return argv
 
     # ----- one command -----

@@ -130,6 +130,7 @@ def build_training_env(
         pedestrians=pedestrians,
         sim=config.sim,
         pedestrian_model=config.pedestrian_model,
+        episode_settings=config.episode_settings(),
     )
     num_envs = config.train.num_envs
     factory = ShardedEnvFactory(env_config, dist.rank * num_envs, dist.world_size * num_envs)

@@ -213,6 +213,7 @@ NUMERIC_OPTIONS = {
         "--stop-prob": ("[0, 1)", ["1", "-0.1", "nan", "inf"]),
         "--goal-proximity": ("[0, inf)", ["-0.2", "nan", "inf", "near"]),
         "--max-minutes": ("(0, 1e6]", ["0", "-1", "inf", "nan"]),
+        "--max-geodesic": ("(1, inf)", ["1", "0.5", "-3", "nan", "inf", "far"]),
     },
     "eval": {
         "--episodes": ("[1, 1e6]", ["0", "-1", "1e7", "nan"]),
@@ -222,12 +223,14 @@ NUMERIC_OPTIONS = {
         "--plots": ("[0, 1e6]", ["-1", "1.5"]),
         "--video": ("[0, 1e6]", ["-1", "1e3"]),
         "--depth-size": ("[36, 1024]", ["35", "2048"]),
+        "--max-geodesic": ("(1, inf)", ["1", "inf"]),
     },
     "select": {
         "--episodes": ("[1, 1e6]", ["0"]),
         "--pedestrians": ("[0, 100]", ["1000"]),
         "--seed": ("[0, 4294967295]", ["-1"]),
         "--workers": ("[0, 1024]", ["-1"]),
+        "--max-geodesic": ("(1, inf)", ["0"]),
     },
 }
 TARGETS = {"train": ["train", "--out", "{tmp}/new"], "eval": ["eval", "{run}"], "select": ["select", "{run}"]}
@@ -274,6 +277,12 @@ CASES += [
         CONFIG,
         ["PPOConfig.learning_rate: expected a finite number, got inf"],
         write("run.yaml", "train: {ppo: {learning_rate: .inf}}\n"),
+    ),
+    Case(
+        "config-route-cap-below-habitats-shortest-route",
+        CONFIG,
+        ["RunConfig.max_geodesic: expected a number in (1, inf), got 0.5"],
+        write("run.yaml", "max_geodesic: 0.5\n"),
     ),
     Case(
         "config-nan-init-std",
@@ -377,6 +386,12 @@ CASES += [
         "eval-episodes-and-episodes-file",
         ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", *EVAL],
         ["--episodes 1 and --episodes-file {tmp}/episodes.json.gz: give one"],
+        write("episodes.json.gz", "any\n"),
+    ),
+    Case(  # the cap would be ignored: a file's episodes are run as they are
+        "eval-route-cap-and-episodes-file",
+        ["eval", "--baseline", "random", "--episodes-file", "{tmp}/episodes.json.gz", "--max-geodesic", "15"],
+        ["--max-geodesic 15 and --episodes-file {tmp}/episodes.json.gz: give one"],
         write("episodes.json.gz", "any\n"),
     ),
     Case(

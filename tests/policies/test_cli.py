@@ -77,7 +77,10 @@ def test_stop_flags_reach_the_run_config(tmp_path):
     assert (config.train.model.stop_prob, config.train.stop_warmup_steps) == (0.02, 300_000)
     assert config.train.model.goal_proximity == 0.2
     assert config.train.stop_box_warmup_steps == 200_000
+    capped = run_config_of(build_parser().parse_args([*argv, "--max-geodesic", "15"]))
+    assert capped.max_geodesic == 15.0 and capped.episode_settings().max_geodesic == 15.0
     plain = run_config_of(build_parser().parse_args(["train", "--out", str(tmp_path / "r")]))
+    assert plain.max_geodesic is None and plain.episode_settings().max_geodesic == 30.0  # Habitat's
     assert (plain.train.model.stop_prob, plain.train.stop_warmup_steps) != (0.02, 300_000)
     assert plain.train.model.goal_proximity == 0.0  # the paper's inputs unless asked
     assert plain.train.stop_box_warmup_steps == 200_000  # the cpu preset's guard (issue 13's run R)

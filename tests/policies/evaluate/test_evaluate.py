@@ -385,6 +385,43 @@ def test_scene_folder_without_split_folders_is_one_set_and_episodes_are_cached_b
         (folder / "scenes" / "train").rmdir()
 
 
+def test_a_route_cap_gives_its_own_cached_episodes_within_it(room, tmp_path):
+    from scenekit.episodes import load_episodes
+
+    folder, scenes, episodes = room
+    capped = evaluation_episodes(scenes, 6, seed=0, folder=tmp_path, progress=False, max_geodesic=2.5)
+    plain = evaluation_episodes(scenes, 6, seed=0, folder=tmp_path, progress=False)
+    assert capped.name.endswith("-n6-max2.5m.json.gz") and plain.name.endswith("-n6.json.gz")
+    lengths = [e.geodesic_distance for e in load_episodes(capped)]
+    assert len(lengths) == 6 and max(lengths) <= 2.5
+    assert max(e.geodesic_distance for e in load_episodes(plain)) > 2.5  # the room's routes run longer uncapped
+    again = evaluation_episodes(scenes, 6, seed=0, folder=tmp_path / "again", progress=False, max_geodesic=2.5)
+    assert again.read_bytes() == capped.read_bytes()
+    with pytest.raises(ConfigError, match=r"max_geodesic: expected a number in \(1, inf\), got 1"):
+        evaluation_episodes(scenes, 6, seed=0, folder=tmp_path, progress=False, max_geodesic=1)
+
+
+def test_the_training_env_samples_episodes_under_the_run_cap(room, tmp_path):
+    from policies.train.runner import build_training_env
+
+    folder, scenes, _ = room
+    train = {"total_steps": 64, "num_envs": 2, "out_dir": str(tmp_path / "run"), "model": TINY_MODEL}
+    config = RunConfig.from_dict({"scenes": str(folder / "scenes"), "depth_size": 40, "workers": 0, "train": train})
+    capped = RunConfig.from_dict({**config.to_dict(), "max_geodesic": 5.0})  # the room's routes: 3.4-12 m
+    lengths = {}
+    for name, run in (("plain", config), ("capped", capped)):
+        env = build_training_env(run, scenes, pedestrians=0, progress=False)
+        try:
+            assert env.get_attr("config")[0].episode_settings == run.episode_settings()
+            lengths[name] = []
+            for _ in range(8):
+                env.reset()
+                lengths[name].append(env.get_attr("episode")[0].geodesic_distance)
+        finally:
+            env.close()
+    assert max(lengths["capped"]) <= 5.0 < max(lengths["plain"])
+
+
 def test_baseline_evaluation_is_the_same_for_any_number_of_workers(room, tmp_path):
     folder, scenes, episodes = room
     config = nav_env_config(scenes, "pointnav", 40, seed=0, episodes=episodes)

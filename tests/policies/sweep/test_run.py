@@ -140,6 +140,22 @@ def test_a_folder_refuses_a_spec_with_other_fixed_settings_but_takes_new_grids(t
     more["grids"][0]["seed"] = [0, 1]
     summary, _ = sweep(tmp_path, runner, spec=more)
     assert len(summary.done) == 4 and len(summary.skipped) == 4
+    capped = json.loads(json.dumps(more))
+    capped["fixed"]["max_geodesic"] = 15
+    with pytest.raises(SweepError, match=r"fixed\.max_geodesic, protocol\.evaluations differ"):  # theirs follow it
+        sweep(tmp_path, runner, spec=capped)
+
+
+def test_a_folder_made_before_the_route_cap_existed_takes_the_same_spec(tmp_path):
+    runner = FakeRunner(str(tmp_path / "calls.jsonl"))
+    sweep(tmp_path, runner)
+    path = tmp_path / "out" / "spec.yaml"
+    stored = yaml.safe_load(path.read_text())
+    assert stored["fixed"].pop("max_geodesic") is None
+    assert all("max_geodesic" not in e for e in stored["protocol"]["evaluations"])  # unset: not recorded
+    path.write_text(yaml.safe_dump(stored, sort_keys=False))  # as a folder of an older dynnav holds it
+    summary, _ = sweep(tmp_path, runner)
+    assert len(summary.skipped) == 4
 
 
 def test_a_trial_held_by_another_process_is_reported_busy(tmp_path):

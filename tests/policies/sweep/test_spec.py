@@ -157,6 +157,7 @@ def test_every_fixed_setting_and_axis_reaches_the_trials_run_config(tmp_path):
                 "depth_size": 48,
                 "threads": 2,
                 "data_dir": str(tmp_path / "data"),
+                "max_geodesic": 15,
                 "config": {"train": {"ppo": {"entropy_coef": 0.003}, "model": {"rnn_hidden_dim": 24}}},
             },
             "grids": [{"name": "g", "task": ["socialnav"], "num_train_scenes": [5], "pedestrians": [12]}],
@@ -175,7 +176,43 @@ def test_every_fixed_setting_and_axis_reaches_the_trials_run_config(tmp_path):
     assert (config.depth_size, config.workers, config.learner_threads) == (48, 1, 2)
     assert (config.train.total_steps, config.train.num_envs, config.train.checkpoint_every) == (40_960, 4, 3)
     assert config.train.seed == 7 and config.train.ppo.entropy_coef == 0.003 and config.train.model.rnn_hidden_dim == 24
-    assert config.data_dir == str(tmp_path / "data")
+    assert config.data_dir == str(tmp_path / "data") and config.max_geodesic == 15.0
+
+
+def test_a_route_cap_reaches_the_selection_and_every_evaluation_that_names_none(tmp_path, monkeypatch):
+    def spec(fixed: dict):
+        return spec_from_dict(
+            {
+                "name": "routes",
+                "fixed": {"scenes": "procgen-mini", "steps": 10, **fixed},
+                "protocol": {"evaluations": {"own": {}, "long": {"max_geodesic": 30}}},
+                "grids": [{"name": "g"}],
+            }
+        )
+
+    def cap(argv):
+        return float(argv[argv.index("--max-geodesic") + 1]) if "--max-geodesic" in argv else None
+
+    class Status:
+        def stage_done(self, stage):
+            return False
+
+        def end_stage(self, stage, **details):
+            pass
+
+    for fixed, expected in (({"max_geodesic": 12.5}, (12.5, 12.5, 12.5, 30.0)), ({}, (None, None, None, 30.0))):
+        sweep = spec(fixed)
+        (trial,) = sweep.trials()
+        runner = CliTrialRunner(sweep.name, sweep.fixed, sweep.protocol)
+        commands = {}
+        monkeypatch.setattr(CliTrialRunner, "_command", lambda self, stage, argv, *rest: commands.setdefault(stage, argv))
+        runner._select(tmp_path, Status())
+        evals = [runner.eval_argv(trial, e, tmp_path) for e in trial.evaluations]
+        assert [e.name for e in trial.evaluations] == ["val2", "own", "long"]
+        assert (cap(commands["select"]), *(cap(argv) for argv in evals)) == expected
+        assert cap(trial.train_argv(sweep.fixed, tmp_path / "run")) == expected[0]
+        args = build_parser().parse_args(commands["select"])  # what `policies select` takes
+        assert args.max_geodesic == expected[0]
 
 
 BAD = [
@@ -191,6 +228,14 @@ BAD = [
     ({"protocol": {"evaluations": {"val2": {}}}}, "'val2' is every trial's own evaluation"),
     ({"protocol": {"evaluations": {"x": {"task": "fly"}}}}, "evaluations.x.task: expected one of ['trial'"),
     ({"resources": {"cpus": 0}}, "resources.cpus: expected a number in (0, inf], got 0"),
+    (
+        {"fixed": {"scenes": "procgen-mini", "steps": 10, "max_geodesic": 1}},
+        "fixed.max_geodesic: expected a number in (1, inf), got 1",
+    ),
+    (
+        {"protocol": {"evaluations": {"x": {"max_geodesic": ".inf"}}}},
+        "evaluations.x.max_geodesic: expected a number in (1, inf), got '.inf'",
+    ),
     (
         {"estimate": {"train_steps_per_second": -1}},
         "estimate.train_steps_per_second: expected a number in (0, inf], got -1",
