@@ -36,7 +36,8 @@ success, a 10-update trailing mean, first reaches 0.5; over the seeds that reach
 seed's training curve in one PNG), ``wall_minutes``, ``loadavg_1min``. The run folder keeps
 config.yaml, progress.csv, TensorBoard logs, checkpoints and the evaluations; ``--skip-training``
 evaluates the runs already there with their own config.yaml (the training options are then
-ignored). ``--set train.model.stop_prob=0.01`` (repeatable) trains a recipe variant.
+ignored). ``--set train.model.stop_prob=0.01`` (repeatable) trains a recipe variant;
+``--max-geodesic M`` caps the routes of training and of every evaluation at M meters.
 
     .venv/bin/python bench/learning.py [--minutes 10 | --steps 1300000 [--resume]] [--scenes procgen-scan]
                                        [--seeds 3] [--set KEY=VALUE] [--episodes 30] [--select 6]
@@ -59,7 +60,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from policies.config import RunConfig, merge, preset_defaults  # noqa: E402
+from policies.config import RunConfig, check_max_geodesic, merge, preset_defaults  # noqa: E402
 from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
 from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
@@ -134,6 +135,14 @@ def main() -> int:
         "--precision", default="fp32", help="encoder arithmetic: fp32 (default, the paper's), bf16 or auto"
     )
     parser.add_argument(
+        "--max-geodesic",
+        type=float,
+        default=None,
+        metavar="M",
+        help="routes of at most M m (default Habitat's 30) in training and in every evaluation "
+        "(RunConfig.max_geodesic; its own cached episodes)",
+    )
+    parser.add_argument(
         "--set",
         action="append",
         default=[],
@@ -146,6 +155,12 @@ def main() -> int:
         variant = dotted_overrides(args.set)
     except ValueError as error:
         parser.error(str(error))
+    if args.max_geodesic is not None:
+        try:
+            check_max_geodesic("--max-geodesic", args.max_geodesic)
+        except ConfigError as error:
+            parser.error(str(error))
+        variant = merge(variant, {"max_geodesic": args.max_geodesic})
 
     if args.resume and args.steps is None and not args.skip_training:
         parser.error("--resume needs --steps (a time budget cannot be resumed)")
@@ -376,7 +391,9 @@ def split_config(args, config: RunConfig, split: str, episodes_folder: Path, lim
     (fixed episodes, seed 0)."""
     limit = args.val_scenes if limit is None else limit
     scenes = prepare_scenes(resolve_scenes(args.scenes, split, args.data_dir, limit=limit), progress=False)
-    episodes = evaluation_episodes(scenes, args.episodes, seed=0, folder=episodes_folder, progress=False)
+    episodes = evaluation_episodes(
+        scenes, args.episodes, seed=0, folder=episodes_folder, progress=False, max_geodesic=args.max_geodesic
+    )
     return nav_env_config(scenes, "pointnav", config.depth_size, seed=0, episodes=episodes)
 
 
