@@ -157,9 +157,9 @@ def main() -> int:
         parser.error(str(error))
     if args.max_geodesic is not None:
         try:
-            check_max_geodesic("--max-geodesic", args.max_geodesic)
+            check_max_geodesic("RunConfig", args.max_geodesic)
         except ConfigError as error:
-            parser.error(str(error))
+            parser.error(f"--max-geodesic: {str(error).split(': ', 1)[1]}")
         variant = merge(variant, {"max_geodesic": args.max_geodesic})
 
     if args.resume and args.steps is None and not args.skip_training:
