@@ -54,11 +54,19 @@ PARTS = {  # update breakdown (--profile): operator name fragments -> part, the 
 
 
 def measure(
-    preset: str, size: int, num_envs: int, device: str, warmup: int, updates: int, profile: bool = False
+    preset: str,
+    size: int,
+    num_envs: int,
+    device: str,
+    warmup: int,
+    updates: int,
+    profile: bool = False,
+    precision: str = "fp32",
 ) -> dict:
     """Steps/s and update share over ``updates`` updates after ``warmup`` unmeasured ones; with
     ``profile``, the breakdown of one more update (``update_ms`` by part, :data:`PARTS`)."""
-    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, model=ModelConfig(preset=preset))
+    model = ModelConfig(preset=preset, precision=precision)
+    cfg = TrainConfig(num_envs=num_envs, device=device, log_interval=0, model=model)
     env = FakeNavVecEnv(num_envs, size, size, seed=0, device=device)
     with contextlib.redirect_stdout(sys.stderr):  # rsl-rl's construction messages stay off the figures
         runner = build_runner(env, cfg, None)
@@ -132,6 +140,9 @@ def main() -> None:
     parser.add_argument("--profile", action="store_true", help="also print the update's breakdown by part")
     parser.add_argument("--cases", default="cpu,paper", help="presets to run, comma separated (default cpu,paper)")
     parser.add_argument(
+        "--precision", default="fp32", help="network arithmetic: fp32 (default), bf16 or auto (ModelConfig.precision)"
+    )
+    parser.add_argument(
         "--sizes",
         default="",
         help="frame sides (px) to run each case at, comma separated, interleaved (default: the preset's)",
@@ -160,6 +171,7 @@ def main() -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch_threads: {torch.get_num_threads()}")
+    print(f"precision: {args.precision}")
     print(f"device: {args.device}" + (f" ({torch.cuda.get_device_name()})" if args.device.startswith("cuda") else ""))
     for preset, default_size, default_envs in CASES:
         if preset not in args.cases.split(","):
@@ -171,7 +183,16 @@ def main() -> None:
             for r in range(args.repeats):  # interleaved: a drift of the machine's speed hits every side alike
                 for px in sides:
                     rounds[px].append(
-                        measure(preset, px, num_envs, args.device, args.warmup, updates, args.profile and r == 0)
+                        measure(
+                            preset,
+                            px,
+                            num_envs,
+                            args.device,
+                            args.warmup,
+                            updates,
+                            args.profile and r == 0,
+                            args.precision,
+                        )
                     )
             rates = {}
             for px in sides:
