@@ -36,6 +36,9 @@
 # 12 m of the 25 m that 500 steps can drive), and with 6 pedestrians 53-60% of the training episodes
 # end in a collision. Size the full sweep with longer trials (the cpu preset's 2.4M steps, ~3x the
 # cost) or routes matched to the driving budget before running it.
+# Since 2026-12-25 a spec can cap the routes: `fixed.max_geodesic: 15` (meters) applies to training, the
+# val1 selection and every evaluation that names none (`policies train/eval/select --max-geodesic`). The
+# next pilot should try it on the same cell, into a new folder (a changed `fixed` is refused by this one).
 name: cpu
 description: >
   Findings 1-5 on procgen-scan with the cpu preset: 2 against 16 training scenes with and without 6
