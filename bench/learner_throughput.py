@@ -36,7 +36,8 @@ import time
 
 import torch
 
-from policies.config import MIN_DEPTH_SIZE, PRESETS, ModelConfig, TrainConfig
+from policies.cli import integer_list
+from policies.config import PRESETS, ModelConfig, TrainConfig
 from policies.envs.fake import FakeNavVecEnv
 from policies.train.loop import build_runner
 
@@ -144,30 +145,21 @@ def main() -> None:
     )
     parser.add_argument(
         "--sizes",
-        default="",
+        type=integer_list("depth_size"),
+        default=[],
         help="frame sides (px) to run each case at, comma separated, interleaved (default: the preset's)",
     )
     parser.add_argument(
         "--envs",
-        default="",
+        type=integer_list("num_envs"),
+        default=[],
         help="environment counts to run each case with, comma separated (default: cpu 16, paper 8; "
         "a GPU wants more, e.g. 64,256)",
     )
     args = parser.parse_args()
-    try:
-        env_counts = [int(n) for n in args.envs.split(",") if n.strip()]
-    except ValueError:
-        parser.error(f"--envs: expected comma-separated ints, got {args.envs!r}")
-    if any(n < 1 for n in env_counts):
-        parser.error(f"--envs: every count must be >= 1, got {args.envs!r}")
+    env_counts, sizes = args.envs, args.sizes
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
-    try:
-        sizes = [int(n) for n in args.sizes.split(",") if n.strip()]
-    except ValueError:
-        parser.error(f"--sizes: expected comma-separated ints, got {args.sizes!r}")
-    if any(n < MIN_DEPTH_SIZE for n in sizes):
-        parser.error(f"--sizes: every side must be >= {MIN_DEPTH_SIZE} px, got {args.sizes!r}")
     if args.threads:
         torch.set_num_threads(args.threads)
     print(f"torch_threads: {torch.get_num_threads()}")

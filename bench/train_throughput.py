@@ -49,7 +49,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import torch  # noqa: E402
 
-from policies.config import MIN_DEPTH_SIZE, PRESETS, ModelConfig, TrainConfig  # noqa: E402
+from policies.cli import integer_list  # noqa: E402
+from policies.config import PRESETS, ModelConfig, TrainConfig  # noqa: E402
 from policies.envs.factory import ShardedEnvFactory  # noqa: E402
 from policies.envs.scenes import nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
 from policies.envs.vec_env import VecNavEnv  # noqa: E402
@@ -167,7 +168,8 @@ def main() -> int:
     parser.add_argument("--no-variants", action="store_true", help="skip the cpu preset's bf16 variant")
     parser.add_argument(
         "--sizes",
-        default="",
+        type=integer_list("depth_size"),
+        default=[],
         help="more frame sides (px) to run the cpu preset at, comma separated, as variants _d<px> "
         "interleaved with the preset's own (e.g. 48)",
     )
@@ -187,12 +189,7 @@ def main() -> int:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
-    try:
-        sizes = [int(n) for n in args.sizes.split(",") if n.strip()]
-    except ValueError:
-        parser.error(f"--sizes: expected comma-separated ints, got {args.sizes!r}")
-    if any(n < MIN_DEPTH_SIZE for n in sizes):
-        parser.error(f"--sizes: every side must be >= {MIN_DEPTH_SIZE} px, got {args.sizes!r}")
+    sizes = args.sizes
     devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
     devices = [d for d in devices if d == "cpu" or torch.cuda.is_available()]
     scenes = prepare_scenes(resolve_scenes("procgen-mini", "train", args.data_dir, limit=1), progress=False)

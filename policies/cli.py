@@ -70,6 +70,20 @@ def _integer(name: str):
     return parse
 
 
+def integer_list(name: str):
+    """argparse type: comma-separated integers, each in :data:`policies.config.INT_RANGES` ``[name]``
+    (e.g. frame sides ``64,48`` for ``depth_size``); a blank entry is skipped."""
+    one = _integer(name)
+
+    def parse(text: str) -> list[int]:
+        try:
+            return [one(item) for item in text.split(",") if item.strip()]
+        except argparse.ArgumentTypeError as error:
+            raise argparse.ArgumentTypeError(f"{error} (in {text!r})") from None
+
+    return parse
+
+
 def _steps(name: str):
     """argparse type: whole environment steps, e.g. 5e6, in :data:`policies.config.INT_RANGES` ``[name]``."""
     low, high = INT_RANGES[name]

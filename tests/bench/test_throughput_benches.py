@@ -31,6 +31,11 @@ def test_sizes_measure_each_side_and_print_the_ratio():
 
 def test_a_bad_size_list_names_the_option():
     done = run("--cases", "cpu", "--sizes", "64,x")
-    assert done.returncode == 2 and "--sizes" in done.stderr
-    done = run("--cases", "cpu", "--sizes", "8")
-    assert done.returncode == 2 and "--sizes" in done.stderr and ">= 36" in done.stderr
+    assert (
+        done.returncode == 2
+        and "argument --sizes: expected an integer in [36, 1024], got 'x' (in '64,x')" in done.stderr
+    )
+    done = run("--cases", "cpu", "--sizes", "64,8")
+    assert done.returncode == 2 and "argument --sizes: expected an integer in [36, 1024], got '8'" in done.stderr
+    done = run("--cases", "cpu", "--envs", "0")
+    assert done.returncode == 2 and "argument --envs: expected an integer in [1, 1024], got '0'" in done.stderr
