@@ -266,6 +266,18 @@ def test_select_on_val1_then_eval_on_val2_uses_the_selected_checkpoint(run, caps
     assert f"using {Path(selected['checkpoint']).name}, selected on val1" in printed and "wrote" in printed
 
 
+def test_eval_with_a_route_cap_runs_its_own_episodes_within_it(run, tmp_path):
+    out = tmp_path / "run"
+    shutil.copytree(run[0], out)
+    argv = ["eval", str(out), "--checkpoint", "latest", "--split", "val2", "--episodes", "3", "--workers", "0"]
+    assert main([*argv, "--plots", "0", "--max-geodesic", "4", "--quiet"]) == 0
+    (folder,) = (out / "eval").glob("val2-model_*-max4m")
+    metrics = json.loads((folder / "metrics.json").read_text())
+    assert metrics["episodes_file"].endswith("-n3-max4m.json.gz") and metrics["episodes"] == 3
+    records = [json.loads(line) for line in (folder / "episodes.jsonl").read_text().splitlines()]
+    assert all(1 <= r["geodesic_distance"] <= 4 for r in records)
+
+
 def test_select_with_average_last_also_weighs_the_averaged_checkpoint(run, tmp_path, capsys):
     out = tmp_path / "run"
     shutil.copytree(run[0], out)
