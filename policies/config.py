@@ -200,7 +200,10 @@ success 0.59 +- 0.08 (SPL 0.50; results/learning/guard_and_average.md).
 
 Measured speed (README "Training speed"; 2-core AMD EPYC, AVX2, fp32): the cpu preset trains at
 about 660 environment steps/s end to end (``bench/train_throughput.py``), its learner alone at
-about 1,270 (``bench/learner_throughput.py``). The paper preset is meant for GPUs
+about 1,270 (``bench/learner_throughput.py``); on a 2-core EPYC with AVX-512 and native bf16, about
+960-1,030 end to end and 2,100-2,800 for the learner, bf16 1.01x fp32 end to end (bound by the
+environment) and 48x48 depth 1.41x (but val2 0.41 against 0.59 at equal steps:
+results/learning/depth48.md). The paper preset is meant for GPUs
 (``bench/device_learner.sh``); its speed was not measured there."""
 
 
