@@ -205,7 +205,9 @@ def test_a_route_cap_reaches_the_selection_and_every_evaluation_that_names_none(
         (trial,) = sweep.trials()
         runner = CliTrialRunner(sweep.name, sweep.fixed, sweep.protocol)
         commands = {}
-        monkeypatch.setattr(CliTrialRunner, "_command", lambda self, stage, argv, *rest: commands.setdefault(stage, argv))
+        monkeypatch.setattr(
+            CliTrialRunner, "_command", lambda self, stage, argv, *rest: commands.setdefault(stage, argv)
+        )
         runner._select(tmp_path, Status())
         evals = [runner.eval_argv(trial, e, tmp_path) for e in trial.evaluations]
         assert [e.name for e in trial.evaluations] == ["val2", "own", "long"]
