@@ -157,7 +157,6 @@ def main() -> None:
         "a GPU wants more, e.g. 64,256)",
     )
     args = parser.parse_args()
-    env_counts, sizes = args.envs, args.sizes
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
     if args.threads:
@@ -169,8 +168,8 @@ def main() -> None:
         if preset not in args.cases.split(","):
             continue
         updates = args.updates or (1 if preset == "paper" and args.device == "cpu" else 3)
-        for num_envs in env_counts or [default_envs]:
-            sides = sizes or [default_size]
+        for num_envs in args.envs or [default_envs]:
+            sides = args.sizes or [default_size]
             rounds = {px: [] for px in sides}
             for r in range(args.repeats):  # interleaved: a drift of the machine's speed hits every side alike
                 for px in sides:

@@ -60,7 +60,8 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 import numpy as np  # noqa: E402
 
-from policies.config import RunConfig, check_max_geodesic, merge, preset_defaults  # noqa: E402
+from policies.cli import route_cap  # noqa: E402
+from policies.config import RunConfig, merge, preset_defaults  # noqa: E402
 from policies.envs.scenes import evaluation_episodes, nav_env_config, prepare_scenes, resolve_scenes  # noqa: E402
 from policies.errors import ConfigError  # noqa: E402
 from policies.evaluate.episodes import PolicySpec, evaluation_pool  # noqa: E402
@@ -136,7 +137,7 @@ def main() -> int:
     )
     parser.add_argument(
         "--max-geodesic",
-        type=float,
+        type=route_cap,
         default=None,
         metavar="M",
         help="routes of at most M m (default Habitat's 30) in training and in every evaluation "
@@ -156,10 +157,6 @@ def main() -> int:
     except ValueError as error:
         parser.error(str(error))
     if args.max_geodesic is not None:
-        try:
-            check_max_geodesic("RunConfig", args.max_geodesic)
-        except ConfigError as error:
-            parser.error(f"--max-geodesic: {str(error).split(': ', 1)[1]}")
         variant = merge(variant, {"max_geodesic": args.max_geodesic})
 
     if args.resume and args.steps is None and not args.skip_training:

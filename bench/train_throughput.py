@@ -189,7 +189,6 @@ def main() -> int:
     args = parser.parse_args()
     if args.repeats < 1:
         parser.error(f"--repeats must be >= 1, got {args.repeats}")
-    sizes = args.sizes
     devices = ["cpu", "cuda"] if args.device == "all" else [args.device]
     devices = [d for d in devices if d == "cpu" or torch.cuda.is_available()]
     scenes = prepare_scenes(resolve_scenes("procgen-mini", "train", args.data_dir, limit=1), progress=False)
@@ -201,7 +200,7 @@ def main() -> int:
             if preset == "cpu" and device == "cpu" and not args.no_variants:
                 variants += [("_bf16", "bf16", None)]
             if preset == "cpu":
-                variants += [(f"_d{px}", "fp32", px) for px in sizes if px != CASES[preset][0]]
+                variants += [(f"_d{px}", "fp32", px) for px in args.sizes if px != CASES[preset][0]]
             rounds = {tag: [] for tag, _, _ in variants}
             for _ in range(args.repeats):  # interleaved: a drift of the machine's speed hits every variant alike
                 for tag, precision, px in variants:

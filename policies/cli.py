@@ -115,7 +115,7 @@ def _length(text: str) -> float:
     return value
 
 
-def _route_cap(text: str) -> float:
+def route_cap(text: str) -> float:
     """argparse type: the longest start-goal geodesic of episodes, a finite number of m above 1 (Habitat's
     shortest route, ``scenekit.EpisodeSettings.min_geodesic``)."""
     value = _number(text)
@@ -192,7 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--max-geodesic",
-        type=_route_cap,
+        type=route_cap,
         help="beyond the paper: training episodes' longest start-goal geodesic in m (default: Habitat's 30; "
         "500 steps at 0.5 m/s drive 25 m)",
     )
@@ -260,7 +260,7 @@ def build_parser() -> argparse.ArgumentParser:
         )
         p.add_argument(
             "--max-geodesic",
-            type=_route_cap,
+            type=route_cap,
             help="generated episodes' longest start-goal geodesic in m (default: Habitat's 30, whatever the "
             "run trained on; not with --episodes-file)",
         )

@@ -633,10 +633,8 @@ class RunConfig:
             )
 
     def episode_settings(self):
-        """The training episodes' rules (``scenekit.EpisodeSettings``: Habitat's, ``max_geodesic`` applied)."""
-        from scenekit.episodes import EpisodeSettings
-
-        return EpisodeSettings() if self.max_geodesic is None else EpisodeSettings(max_geodesic=self.max_geodesic)
+        """The training episodes' rules (:func:`route_rules` of ``max_geodesic``)."""
+        return route_rules(self.max_geodesic)
 
     def augment_stack(self):
         """The parsed augmentation (``augment.AugmentStack``; curricula span ``train.total_steps``)."""
@@ -692,13 +690,23 @@ class RunConfig:
         return (max(1, cores - self.workers) if self.workers else cores), cores
 
 
-def check_max_geodesic(owner: str, value: object) -> float:
+def check_max_geodesic(owner: str, value: object, error: type[Exception] = ConfigError) -> float:
     """``float(value)`` if it is a route cap above ``EpisodeSettings.min_geodesic`` (1 m), finite, meters;
-    else ConfigError("OWNER.max_geodesic: expected a number in (1, inf), got VALUE")."""
+    else ``error("OWNER.max_geodesic: expected a number in (1, inf), got VALUE")``."""
     from scenekit.episodes import EpisodeSettings
     from scenekit.settings import check_real
 
-    return check_real(owner, "max_geodesic", value, EpisodeSettings.min_geodesic, math.inf, ConfigError, True, True)
+    return check_real(owner, "max_geodesic", value, EpisodeSettings.min_geodesic, math.inf, error, True, True)
+
+
+def route_rules(max_geodesic: float | None = None):
+    """Habitat's episode rules (``scenekit.EpisodeSettings``) with routes of at most ``max_geodesic``
+    meters (checked; None: Habitat's 30)."""
+    from scenekit.episodes import EpisodeSettings
+
+    if max_geodesic is None:
+        return EpisodeSettings()
+    return EpisodeSettings(max_geodesic=check_max_geodesic("episodes", max_geodesic))
 
 
 RESUMABLE_FIELDS = (

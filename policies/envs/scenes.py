@@ -266,8 +266,8 @@ def evaluation_episodes(
     baseline is evaluated. Cached as ``FOLDER/<label>-<split>-seed<seed>-n<count>.json.gz``, with
     ``-max<M>m`` before ``.json.gz`` when capped (scenes must be prepared).
     """
-    from policies.config import check_max_geodesic
-    from scenekit.episodes import EpisodeError, EpisodeSettings, generate_episodes, save_episodes
+    from policies.config import route_rules
+    from scenekit.episodes import EpisodeError, generate_episodes, save_episodes
     from scenekit.navmesh import NavMeshSettings
     from scenekit.navmesh.cache import ensure_navmesh
 
@@ -276,11 +276,8 @@ def evaluation_episodes(
     scope = (
         "" if len(scenes.scene_ids) == 1 else f"-{hashlib.sha256(','.join(scenes.scene_ids).encode()).hexdigest()[:6]}"
     )
-    settings = EpisodeSettings()
-    cap = ""
-    if max_geodesic is not None:
-        settings = EpisodeSettings(max_geodesic=check_max_geodesic("evaluation episodes", max_geodesic))
-        cap = f"-max{settings.max_geodesic:g}m"
+    settings = route_rules(max_geodesic)
+    cap = "" if max_geodesic is None else f"-max{settings.max_geodesic:g}m"
     path = Path(folder) / f"{scenes.label}-{scenes.split}{scope}-seed{seed}-n{count}{cap}.json.gz"
     if path.is_file():
         return path

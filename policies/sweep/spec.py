@@ -60,6 +60,7 @@ from typing import Mapping
 
 import yaml
 
+from policies.config import check_max_geodesic
 from policies.errors import ConfigError
 from scenekit.settings import check_choice, check_int, check_real, checked_keys
 
@@ -131,7 +132,8 @@ class FixedSettings:
         from policies.config import PRESETS
 
         check_int("fixed", "steps", self.steps, 1, math.inf, SpecError)
-        _check_route_cap("fixed", self.max_geodesic)
+        if self.max_geodesic is not None:
+            check_max_geodesic("fixed", self.max_geodesic, SpecError)
         for name in ("envs", "checkpoint_every", "depth_size", "threads"):
             if getattr(self, name) is not None:
                 check_int("fixed", name, getattr(self, name), 1, math.inf, SpecError)
@@ -200,15 +202,8 @@ class EvaluationSpec:
         check_choice(
             f"evaluations.{self.name}", "pedestrian_model", self.pedestrian_model, _pedestrian_models(), SpecError
         )
-        _check_route_cap(f"evaluations.{self.name}", self.max_geodesic)
-
-
-def _check_route_cap(where: str, value: object) -> None:
-    """A ``max_geodesic`` is None or a finite number of meters above Habitat's shortest route (1 m)."""
-    from scenekit.episodes import EpisodeSettings
-
-    if value is not None:
-        check_real(where, "max_geodesic", value, EpisodeSettings.min_geodesic, math.inf, SpecError, True, True)
+        if self.max_geodesic is not None:
+            check_max_geodesic(f"evaluations.{self.name}", self.max_geodesic, SpecError)
 
 
 def _sims() -> tuple[str, ...]:
